@@ -21,7 +21,22 @@ import math
 import numpy as np
 import pytest
 
+import smmotil
 from envs import PAPER_EXPERTS, CartPole, Pendulum, expert_params, make
+from smmotil import (
+    Standardizer,
+    barycenter_w2_costs,
+    barycentric_cost,
+    concatenate_and_subsample,
+    cost_to_reward,
+    multimarginal_cost,
+    sample_directions,
+    sliced_mw2_costs,
+    sliced_mw2_squared,
+    sliced_w2_costs,
+    sliced_w2_squared,
+    w2_1d_costs,
+)
 
 # =========================================================================================
 # 1. envs.py
@@ -489,3 +504,425 @@ def test_parameters_are_read_only(name, arg):
     with pytest.raises(AttributeError, match=rf"{name}\.{arg} is read-only"):
         setattr(env, arg, 2.0)
     assert getattr(env, arg) == before
+
+
+# =========================================================================================
+# 3. smmotil.py, optimal-transport half
+# =========================================================================================
+POT_REASON = "POT (import ot) is the test-only oracle for sliced and 1D OT"
+SCIPY_REASON = "scipy.optimize.linprog is the test-only exact-LP oracle"
+
+
+def _rng(seed):
+    return np.random.default_rng(seed)
+
+
+def _pot():
+    return pytest.importorskip("ot", reason=POT_REASON)
+
+
+def _linprog():
+    return pytest.importorskip("scipy.optimize", reason=SCIPY_REASON).linprog
+
+
+def _lp_multimarginal(values, atom_weights, cost):
+    """Exact min over the full coupling polytope of sum pi * cost(tuple); values: list of 1D arrays."""
+    linprog = _linprog()
+    shape = tuple(len(v) for v in values)
+    grids = np.meshgrid(*values, indexing="ij")
+    c = cost(np.stack(grids, axis=-1)).ravel()
+    rows, rhs = [], []
+    for p, w in enumerate(atom_weights):
+        for i in range(shape[p]):
+            mask = np.zeros(shape)
+            idx = [slice(None)] * len(shape)
+            idx[p] = i
+            mask[tuple(idx)] = 1.0
+            rows.append(mask.ravel())
+            rhs.append(w[i])
+    res = linprog(c, A_eq=np.array(rows), b_eq=np.array(rhs), bounds=(0, None), method="highs")
+    assert res.status == 0
+    return res.fun
+
+
+def _problem(seed, n=40, m=40, d=3, K=25):
+    rng = _rng(seed)
+    return rng.normal(size=(n, d)), rng.normal(0.5, 1.5, size=(m, d)), sample_directions(K, d, rng)
+
+
+# ---------------------------------------------------------------------------------------
+# Sliced W2 against POT
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n, m", [(40, 40), (37, 61), (200, 1000)])
+def test_sliced_w2_squared_equals_pot_sliced_distance_squared(n, m):
+    ot = _pot()
+    X, Y, theta = _problem(1, n, m)
+    ref = ot.sliced_wasserstein_distance(X, Y, projections=theta.T, p=2) ** 2
+    assert abs(sliced_w2_squared(X, Y, theta) - ref) <= 1e-10
+    assert abs(sliced_w2_costs(X, Y, theta).sum() - ref) <= 1e-10
+
+
+@pytest.mark.parametrize("n, m", [(30, 30), (23, 50)])
+def test_sum_of_sliced_w2_costs_equals_sw2_squared(n, m):
+    X, Y, theta = _problem(2, n, m)
+    c = sliced_w2_costs(X, Y, theta)
+    assert c.shape == (n,)
+    assert np.all(c >= 0)
+    assert abs(c.sum() - sliced_w2_squared(X, Y, theta)) <= 1e-12
+
+
+@pytest.mark.parametrize("m", [33, 47])
+def test_sliced_w2_costs_equal_direction_mean_of_pot_plan_rows(m):
+    ot = _pot()
+    X, Y, theta = _problem(31, 33, m)
+    u, v = theta @ X.T, theta @ Y.T
+    ref = np.mean([(ot.emd_1d(u[k], v[k]) * (u[k][:, None] - v[k][None, :]) ** 2).sum(axis=1)
+                   for k in range(theta.shape[0])], axis=0)
+    assert np.max(np.abs(sliced_w2_costs(X, Y, theta) - ref)) <= 1e-12
+
+
+def test_1d_costs_sum_equals_pot_emd2_1d_per_direction():
+    ot = _pot()
+    X, Y, theta = _problem(3, 33, 47)
+    u, v = theta @ X.T, theta @ Y.T  # (K, n), (K, m)
+    ours = w2_1d_costs(u, v).sum(axis=1)
+    ref = np.array([ot.emd2_1d(u[k], v[k]) for k in range(theta.shape[0])])
+    assert np.max(np.abs(ours - ref)) <= 1e-10
+
+
+def test_weighted_1d_costs_sum_equals_pot_emd2_1d():
+    ot = _pot()
+    rng = _rng(4)
+    x, y = rng.normal(size=(6, 9)), rng.normal(size=(6, 5))
+    a, b = rng.dirichlet(np.ones(9)), rng.dirichlet(np.ones(5))
+    ours = w2_1d_costs(x, y, a, b).sum(axis=1)
+    ref = np.array([ot.emd2_1d(x[k], y[k], a, b) for k in range(6)])
+    assert np.max(np.abs(ours - ref)) <= 1e-10
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_1d_per_atom_costs_equal_rows_of_pot_monotone_plan(weighted):
+    ot = _pot()
+    rng = _rng(5)
+    x, y = rng.normal(size=11), rng.normal(size=7)
+    a = rng.dirichlet(np.ones(11)) if weighted else np.full(11, 1 / 11)
+    b = rng.dirichlet(np.ones(7)) if weighted else np.full(7, 1 / 7)
+    G = ot.emd_1d(x, y, a, b)  # (n, m) unique optimal plan (distinct atoms, strictly convex cost)
+    ref = (G * (x[:, None] - y[None, :]) ** 2).sum(axis=1)
+    ours = w2_1d_costs(x, y, a, b) if weighted else w2_1d_costs(x, y)
+    assert np.max(np.abs(ours - ref)) <= 1e-12
+
+
+def test_weighted_1d_costs_sum_equals_exact_lp():
+    rng = _rng(6)
+    x, y = rng.normal(size=4), rng.normal(size=3)
+    a, b = rng.dirichlet(np.ones(4)), rng.dirichlet(np.ones(3))
+    ref = _lp_multimarginal([x, y], [a, b], lambda t: (t[..., 0] - t[..., 1]) ** 2)
+    assert abs(w2_1d_costs(x, y, a, b).sum() - ref) <= 1e-9
+
+
+def test_equal_size_1d_costs_sum_equals_bruteforce_over_permutations():
+    rng = _rng(7)
+    x, y = rng.normal(size=6), rng.normal(size=6)
+    ref = min(np.mean((x - y[list(p)]) ** 2) for p in itertools.permutations(range(6)))
+    assert abs(w2_1d_costs(x, y).sum() - ref) <= 1e-12
+
+
+def test_d1_sliced_w2_equals_exact_1d_ot():
+    rng = _rng(8)
+    X, Y = rng.normal(size=(5, 1)), rng.normal(2.0, 1.0, size=(5, 1))
+    ref = min(np.mean((X[:, 0] - Y[list(p), 0]) ** 2) for p in itertools.permutations(range(5)))
+    for theta in (np.array([[1.0]]), np.array([[-1.0], [1.0]])):
+        assert abs(sliced_w2_squared(X, Y, theta) - ref) <= 1e-12
+        assert abs(sliced_w2_costs(X, Y, theta).sum() - ref) <= 1e-12
+
+
+def test_agent_equal_to_single_expert_gets_zero_cost():
+    X, _, theta = _problem(9, 25, 25)
+    assert np.max(sliced_w2_costs(X, X, theta)) == 0.0
+    assert np.max(sliced_mw2_costs(X, [X], theta, part="tuple")) == 0.0
+    assert np.max(sliced_mw2_costs(X, [X], theta, part="agent")) == 0.0
+    # three copies: the barycenter (x + x + x) / 3 rounds, so zero up to float rounding squared
+    assert np.max(barycenter_w2_costs(X, [X, X, X], theta)) <= 1e-30
+
+
+@pytest.mark.parametrize("m", [30, 45])
+def test_costs_are_permutation_equivariant_in_agent_time_order(m):
+    X, Y, theta = _problem(10, 30, m)
+    experts = [Y, _rng(11).normal(size=(m, 3))]
+    perm = _rng(12).permutation(30)
+    for f in (lambda A: sliced_w2_costs(A, Y, theta),
+              lambda A: sliced_mw2_costs(A, experts, theta, part="tuple"),
+              lambda A: sliced_mw2_costs(A, experts, theta, part="agent")):
+        assert np.max(np.abs(f(X[perm]) - f(X)[perm])) <= 1e-15
+
+
+def test_sample_directions_are_unit_and_isotropic():
+    theta = sample_directions(20000, 3, _rng(13))
+    assert np.max(np.abs(np.linalg.norm(theta, axis=1) - 1.0)) <= 1e-15
+    # E[theta theta^T] = I / d for the uniform law on the sphere; 20000 draws: sd ~ 0.002
+    assert np.max(np.abs(theta.T @ theta / 20000 - np.eye(3) / 3)) <= 0.01
+
+
+def test_sample_directions_are_reproducible_from_a_seed():
+    a = sample_directions(5, 4, np.random.default_rng(np.random.SeedSequence(3)))
+    b = sample_directions(5, 4, np.random.default_rng(np.random.SeedSequence(3)))
+    assert np.array_equal(a, b)
+
+
+# ---------------------------------------------------------------------------------------
+# Concatenate and subsample (SCOTIL, Sec. 3.1)
+# ---------------------------------------------------------------------------------------
+
+
+def test_concatenate_and_subsample_draws_distinct_pool_rows():
+    rng = _rng(14)
+    demos = [rng.normal(size=(T, 2)) for T in (7, 12, 5)]
+    s = concatenate_and_subsample(demos, 20, _rng(15))
+    pool = np.concatenate(demos)
+    hits = (s[:, None, :] == pool[None, :, :]).all(axis=2)  # (20, 24)
+    assert s.shape == (20, 2)
+    assert np.all(hits.sum(axis=1) == 1)  # each drawn row is one pool row
+    assert len(set(np.argmax(hits, axis=1))) == 20  # no pool row twice
+
+
+def test_concatenate_and_subsample_with_replacement_may_exceed_pool():
+    demos = [np.zeros((3, 2)), np.ones((2, 2))]
+    s = concatenate_and_subsample(demos, 50, _rng(16), replace=True)
+    assert s.shape == (50, 2)
+    assert 0 < s[:, 0].sum() < 50
+
+
+def test_concatenate_and_subsample_rejects_more_atoms_than_pool():
+    with pytest.raises(ValueError, match=r"n_atoms must be <= the pooled number of states 5.*got 6"):
+        concatenate_and_subsample([np.zeros((3, 2)), np.ones((2, 2))], 6, _rng(0))
+
+
+# ---------------------------------------------------------------------------------------
+# One-dimensional multi-marginal (Eq. 3)
+# ---------------------------------------------------------------------------------------
+
+
+def test_barycentric_cost_equals_half_weighted_pairwise_squares():
+    rng = _rng(17)
+    x, lam = rng.normal(size=(10, 4)), rng.dirichlet(np.ones(4))
+    pair = 0.5 * np.einsum("i,j,nij->n", lam, lam, (x[:, :, None] - x[:, None, :]) ** 2)
+    assert np.max(np.abs(barycentric_cost(x, lam) - pair)) <= 1e-14
+
+
+@pytest.mark.parametrize("sizes", [(2, 2), (3, 2), (2, 3, 4), (4, 4, 4), (3, 4, 2)])
+@pytest.mark.parametrize("uniform", [True, False])
+def test_comonotone_multimarginal_cost_equals_exact_lp(sizes, uniform):
+    rng = _rng(sum(sizes) + 10 * uniform)
+    values = [rng.normal(size=n) for n in sizes]
+    lam = np.full(len(sizes), 1 / len(sizes)) if uniform else rng.dirichlet(np.ones(len(sizes)))
+    ref = _lp_multimarginal(values, [np.full(n, 1 / n) for n in sizes], lambda t: barycentric_cost(t, lam))
+    assert abs(multimarginal_cost(values, lam) - ref) <= 1e-9
+
+
+@pytest.mark.parametrize("sizes", [(9, 9, 9), (5, 8, 13, 3)])
+def test_multimarginal_cost_equals_half_weighted_pairwise_pot_w2(sizes):
+    ot = _pot()
+    rng = _rng(18)
+    values = [rng.normal(p, 1.0, size=n) for p, n in enumerate(sizes)]
+    lam = rng.dirichlet(np.ones(len(sizes)))
+    ref = 0.5 * sum(lam[i] * lam[j] * ot.emd2_1d(values[i], values[j])
+                    for i in range(len(sizes)) for j in range(len(sizes)))
+    assert abs(multimarginal_cost(values, lam) - ref) <= 1e-10
+
+
+# ---------------------------------------------------------------------------------------
+# Sliced multi-marginal and SMMOTIL (Eq. 4, 6)
+# ---------------------------------------------------------------------------------------
+
+
+def _smmotil_problem(seed, lengths, n=None, d=3, K=20):
+    rng = _rng(seed)
+    n = lengths[0] if n is None else n
+    experts = [rng.normal(0.3 * p, 1.0 + 0.1 * p, size=(T, d)) for p, T in enumerate(lengths)]
+    return rng.normal(size=(n, d)), experts, sample_directions(K, d, rng)
+
+
+@pytest.mark.parametrize("lengths, n", [((30,) * 5, 30), ((30, 17, 44), 30), ((25,) * 4, 13)])
+@pytest.mark.parametrize("uniform", [True, False])
+def test_sum_of_tuple_costs_equals_smw2_squared(lengths, n, uniform):
+    agent, experts, theta = _smmotil_problem(19, lengths, n)
+    lam = None if uniform else _rng(20).dirichlet(np.ones(len(lengths) + 1))
+    C = sliced_mw2_costs(agent, experts, theta, lam, part="tuple")
+    assert C.shape == (n,)
+    assert np.all(C >= 0)
+    assert abs(C.sum() - sliced_mw2_squared([agent, *experts], theta, lam)) <= 1e-12
+
+
+@pytest.mark.parametrize("lengths", [(20, 20, 20), (20, 11, 31)])
+def test_sliced_mw2_squared_equals_half_weighted_pairwise_pot_sw2(lengths):
+    ot = _pot()
+    agent, experts, theta = _smmotil_problem(21, lengths)
+    measures = [agent, *experts]
+    lam = _rng(22).dirichlet(np.ones(len(measures)))
+    ref = 0.5 * sum(lam[i] * lam[j] * ot.sliced_wasserstein_distance(measures[i], measures[j],
+                                                                      projections=theta.T, p=2) ** 2
+                    for i in range(len(measures)) for j in range(len(measures)))
+    assert abs(sliced_mw2_squared(measures, theta, lam) - ref) <= 1e-10
+
+
+@pytest.mark.parametrize("lengths, n", [((30, 30, 30), 30), ((30, 17, 44), 23)])
+@pytest.mark.parametrize("uniform", [True, False])
+def test_smw2_minus_agent_part_does_not_depend_on_agent(lengths, n, uniform):
+    agent, experts, theta = _smmotil_problem(23, lengths, n)
+    other = _rng(24).normal(2.0, 0.5, size=agent.shape)
+    lam = None if uniform else _rng(25).dirichlet(np.ones(len(lengths) + 1))
+    rest = [sliced_mw2_squared([a, *experts], theta, lam) - sliced_mw2_costs(a, experts, theta, lam, "agent").sum()
+            for a in (agent, other)]
+    assert abs(rest[0] - rest[1]) <= 1e-12
+    # and the agent part genuinely changed, so the check above can fail
+    assert abs(sliced_mw2_squared([agent, *experts], theta, lam) - sliced_mw2_squared([other, *experts], theta, lam)) > 0.1
+
+
+@pytest.mark.parametrize("lengths, n", [((30, 30, 30, 30), 30), ((30, 17, 44), 23)])
+def test_barycenter_identity_smw2_is_scaled_sw2_to_expert_barycenter_plus_constant(lengths, n):
+    agent, experts, theta = _smmotil_problem(26, lengths, n)
+    lam = _rng(27).dirichlet(np.ones(len(lengths) + 1))
+    la = lam[0]
+    bary = barycenter_w2_costs(agent, experts, theta, lam)
+    assert np.max(np.abs(la * (1 - la) * bary - sliced_mw2_costs(agent, experts, theta, lam, "agent"))) <= 1e-15
+    # oracle barycenter per direction: quantile average of the experts on their merged breakpoints
+    omega = lam[1:] / (1 - la)
+    cums = [np.arange(1, T + 1) / T for T in lengths]
+    q = np.unique(np.concatenate(cums))
+    w = np.diff(q, prepend=0.0)
+    ranks = [np.searchsorted(c, q) for c in cums]
+    K = theta.shape[0]
+    b = sum(o * np.sort(theta @ e.T, axis=1)[:, r] for o, e, r in zip(omega, experts, ranks))  # (K, L)
+    u = theta @ agent.T
+    ref = np.mean([w2_1d_costs(u[k], b[k], y_weights=w) for k in range(K)], axis=0)
+    assert np.max(np.abs(bary - ref)) <= 1e-12
+    resid = sliced_mw2_squared([agent, *experts], theta, lam) - la * (1 - la) * ref.sum()
+    other = agent[::-1] * 2.0 + 1.0
+    u2 = theta @ other.T
+    ref2 = np.mean([w2_1d_costs(u2[k], b[k], y_weights=w).sum() for k in range(K)])
+    resid2 = sliced_mw2_squared([other, *experts], theta, lam) - la * (1 - la) * ref2
+    assert abs(resid - resid2) <= 1e-12
+
+
+@pytest.mark.parametrize("part", ["tuple", "agent"])
+def test_unequal_length_costs_equal_common_quantile_grid_oracle(part):
+    # lengths 6 (agent), 4, 3: every quantile function is constant on the 12 cells of width 1/12
+    agent, experts, theta = _smmotil_problem(32, (4, 3), 6)
+    lam = np.array([0.2, 0.5, 0.3])
+    ref = np.zeros(6)
+    for k in range(theta.shape[0]):
+        u = theta[k] @ agent.T
+        xs = [np.sort(theta[k] @ e.T) for e in experts]
+        for cell in range(12):
+            q = (cell + 0.5) / 12
+            t = np.argsort(u)[int(q * 6)]  # agent state at this quantile
+            tup = np.array([u[t]] + [x[int(q * len(x))] for x in xs])
+            if part == "tuple":
+                c = barycentric_cost(tup, lam)
+            else:
+                b = lam[1:] @ tup[1:] / (1 - lam[0])
+                c = lam[0] * (1 - lam[0]) * (tup[0] - b) ** 2
+            ref[t] += c / 12 / theta.shape[0]
+    assert np.max(np.abs(sliced_mw2_costs(agent, experts, theta, lam, part) - ref)) <= 1e-14
+
+
+def test_two_measure_tuple_costs_are_quarter_of_sliced_w2_costs():
+    agent, experts, theta = _smmotil_problem(28, (26,), 19)
+    # two measures, lambda = (1/2, 1/2): c = lambda_0 lambda_1 (u - x)^2, same coupling as SW2
+    C = sliced_mw2_costs(agent, experts, theta)
+    assert np.max(np.abs(C - 0.25 * sliced_w2_costs(agent, experts[0], theta))) <= 1e-15
+
+
+def test_uniform_agent_weight_factor_is_p_over_p_plus_one_squared():
+    agent, experts, theta = _smmotil_problem(29, (15,) * 5)
+    ratio = sliced_mw2_costs(agent, experts, theta, part="agent") / barycenter_w2_costs(agent, experts, theta)
+    assert np.max(np.abs(ratio - 5 / 36)) <= 1e-12
+
+
+# ---------------------------------------------------------------------------------------
+# Rewards and standardisation
+# ---------------------------------------------------------------------------------------
+
+
+def test_cost_to_reward_is_alpha_exp_minus_beta_n_cost():
+    c = np.array([0.0, 0.005, 0.05])
+    r = cost_to_reward(c, n=200, alpha=2.0, beta=0.5)
+    assert np.max(np.abs(r - 2.0 * np.exp(-0.5 * 200 * c))) <= 1e-15
+    assert r[0] == 2.0 and np.all(np.diff(r) < 0)
+
+
+def test_cost_to_reward_defaults_are_documented_constants():
+    assert (smmotil.REWARD_ALPHA, smmotil.REWARD_BETA) == (1.0, 1.0)
+    assert cost_to_reward(np.array([0.01]), n=100)[0] == pytest.approx(np.exp(-1.0), abs=1e-15)
+
+
+def test_cost_to_reward_beta_zero_is_constant_control():
+    assert np.array_equal(cost_to_reward(np.array([0.0, 3.0]), n=10, beta=0.0), np.array([1.0, 1.0]))
+
+
+def test_standardizer_gives_zero_mean_unit_std_on_pooled_experts():
+    rng = _rng(30)
+    demos = [rng.normal(5.0, 3.0, size=(40, 3)), rng.normal(-2.0, 0.1, size=(70, 3))]
+    z = Standardizer.fit(demos).transform(np.concatenate(demos))
+    assert np.max(np.abs(z.mean(axis=0))) <= 1e-12
+    assert np.max(np.abs(z.std(axis=0) - 1.0)) <= 1e-12
+
+
+def test_standardizer_floors_constant_coordinate_and_reports_it():
+    demos = [np.column_stack([np.arange(5.0), np.full(5, 2.0)])]
+    s = Standardizer.fit(demos, std_floor=1e-3)
+    assert np.array_equal(s.floored, [False, True])
+    z = s.transform(np.array([[2.0, 2.5]]))
+    assert z[0, 0] == 0.0 and z[0, 1] == pytest.approx(500.0, abs=1e-9)
+
+
+# ---------------------------------------------------------------------------------------
+# Bad input: a clear error naming the argument, expected and given
+# ---------------------------------------------------------------------------------------
+
+_X = np.zeros((4, 3))
+_TH = np.eye(3)
+_BAD = [
+    (lambda: sliced_w2_costs(_X, np.zeros((4, 2)), _TH), ValueError, r"expert must have d = 3 columns.*\(4, 2\)"),
+    (lambda: sliced_w2_costs(_X, _X, np.eye(2)), ValueError, r"agent must have d = 2 columns.*\(4, 3\)"),
+    (lambda: sliced_w2_costs(np.zeros((0, 3)), _X, _TH), ValueError, r"agent must have shape \(n, d\).*\(0, 3\)"),
+    (lambda: sliced_w2_costs(_X, np.zeros(3), _TH), ValueError, r"expert must have shape \(n, d\).*\(3,\)"),
+    (lambda: sliced_w2_costs(np.full((4, 3), np.nan), _X, _TH), ValueError, r"agent must contain only finite.*12"),
+    (lambda: sliced_w2_squared(_X, np.full((4, 3), np.inf), _TH), ValueError, r"expert must contain only finite"),
+    (lambda: sliced_w2_costs(_X, _X, 2 * _TH), ValueError, r"theta rows must be unit vectors.*2\.0"),
+    (lambda: sliced_w2_costs(_X, _X, np.zeros((0, 3))), ValueError, r"theta must have shape \(K, d\) with K >= 1"),
+    (lambda: sliced_w2_costs(_X.astype(complex), _X, _TH), TypeError, r"agent must be an array of real numbers.*complex"),
+    (lambda: sample_directions(0, 3, _rng(0)), ValueError, r"K must be >= 1, got 0"),
+    (lambda: sample_directions(2.5, 3, _rng(0)), TypeError, r"K must be an integer, got float 2.5"),
+    (lambda: sample_directions(3, 3, 0), TypeError, r"rng must be a numpy.random.Generator, got int"),
+    (lambda: sliced_mw2_costs(_X, [], _TH), ValueError, r"experts must contain at least one expert array"),
+    (lambda: sliced_mw2_costs(_X, _X, _TH), ValueError, r"experts must be a list.*shape \(4, 3\)"),
+    (lambda: sliced_mw2_costs(_X, [_X, np.zeros((4, 2))], _TH), ValueError, r"experts\[1\] must have d = 3"),
+    (lambda: sliced_mw2_costs(_X, [_X], _TH, weights=[0.5, 0.6]), ValueError, r"weights must sum to 1.*1\.1"),
+    (lambda: sliced_mw2_costs(_X, [_X], _TH, weights=[1.5, -0.5]), ValueError, r"weights must be >= 0.*-0\.5"),
+    (lambda: sliced_mw2_costs(_X, [_X], _TH, weights=[1.0]), ValueError, r"weights must have shape \(2,\).*\(1,\)"),
+    (lambda: sliced_mw2_costs(_X, [_X], _TH, part="expert"), ValueError, r"part must be 'tuple' or 'agent'.*'expert'"),
+    (lambda: sliced_mw2_costs(_X, [_X], _TH, [1.0, 0.0], "agent"), ValueError, r"weights\[0\].*must be < 1.*1\.0"),
+    (lambda: barycenter_w2_costs(_X, [_X], _TH, [1.0, 0.0]), ValueError, r"weights\[0\].*must be < 1"),
+    (lambda: sliced_mw2_squared([_X], _TH), ValueError, r"measures must contain at least 2 measures, got 1"),
+    (lambda: multimarginal_cost([np.zeros(3), np.zeros(0)]), ValueError, r"measures\[1\] must have shape.*\(0,\)"),
+    (lambda: w2_1d_costs(np.zeros(3), np.zeros(2), x_weights=[0.5, 0.5]), ValueError, r"x_weights must have shape \(3,\)"),
+    (lambda: w2_1d_costs(np.zeros((2, 3)), np.zeros((3, 3))), ValueError, r"y must have leading shape \(2,\).*\(3, 3\)"),
+    (lambda: concatenate_and_subsample([], 3, _rng(0)), ValueError, r"demonstrations must contain at least one"),
+    (lambda: concatenate_and_subsample([_X, np.zeros((2, 2))], 3, _rng(0)), ValueError, r"demonstrations\[1\] must have d = 3"),
+    (lambda: cost_to_reward(np.array([-1e-3]), 10), ValueError, r"costs must be >= 0.*-0\.001"),
+    (lambda: cost_to_reward(np.array([0.1]), 10, alpha=0.0), ValueError, r"alpha must be finite and > 0, got 0\.0"),
+    (lambda: cost_to_reward(np.array([0.1]), 0), ValueError, r"n must be >= 1, got 0"),
+    (lambda: Standardizer.fit([]), ValueError, r"demonstrations must contain at least one"),
+    (lambda: Standardizer.fit([_X]).transform(np.zeros((2, 2))), ValueError, r"states must have shape \(n, 3\).*\(2, 2\)"),
+    (lambda: Standardizer(np.zeros(2), -np.ones(2)), ValueError, r"std must be >= 0, got minimum -1\.0"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", _BAD)
+def test_bad_input_raises_error_naming_argument_expected_and_given(call, exc, match):
+    with pytest.raises(exc, match=match):
+        call()
