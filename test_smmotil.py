@@ -21,6 +21,8 @@ import math
 import numpy as np
 import pytest
 
+import dqn_numpy as dq
+import envs
 import smmotil
 from envs import PAPER_EXPERTS, CartPole, Pendulum, expert_params, make
 from smmotil import (
@@ -504,6 +506,271 @@ def test_parameters_are_read_only(name, arg):
     with pytest.raises(AttributeError, match=rf"{name}\.{arg} is read-only"):
         setattr(env, arg, 2.0)
     assert getattr(env, arg) == before
+
+
+# =========================================================================================
+# 2. dqn_numpy.py
+# =========================================================================================
+def _rel_err(a, b):
+    return np.linalg.norm(a - b) / max(np.linalg.norm(a) + np.linalg.norm(b), 1e-300)
+
+
+def _fd_grad(f, params, h=1e-6):
+    """Central finite differences of scalar f() w.r.t. the array ``params`` (in place)."""
+    g = np.empty_like(params)
+    for i in range(params.size):
+        old = params[i]
+        params[i] = old + h
+        fp = f()
+        params[i] = old - h
+        fm = f()
+        params[i] = old
+        g[i] = (fp - fm) / (2 * h)
+    return g
+
+
+def _filled_agent(config, n=300, seed=0, reward_scale=1.0):
+    agent = dq.DQNAgent(4, 3, config)
+    rng = np.random.default_rng(seed)
+    agent.buffer.add(rng.normal(size=(n, 4)), rng.integers(0, 3, n),
+                     reward_scale * rng.normal(size=n), rng.normal(size=(n, 4)),
+                     rng.random(n) < 0.2)
+    return agent
+
+
+@pytest.mark.parametrize("sizes,batch", [((3, 5, 2), 4), ((4, 64, 64, 2), 32),
+                                         ((2, 7, 3, 5, 1), 6), ((6, 1), 3)])
+def test_mlp_gradient_matches_finite_differences(sizes, batch):
+    rng = np.random.default_rng(1)
+    net = dq.MLP(sizes, rng)
+    x = rng.normal(size=(batch, sizes[0]))
+    w = rng.normal(size=(batch, sizes[-1]))          # L = Σ w ⊙ y, so dL/dy = w
+    net.forward(x)
+    g = net.backward(w)
+    fd = _fd_grad(lambda: float(np.sum(w * net.forward(x))), net.params)
+    assert _rel_err(g, fd) < 1e-6
+
+
+@pytest.mark.parametrize("loss", ["huber", "mse"])
+def test_td_loss_gradient_matches_finite_differences(loss):
+    cfg = dq.DQNConfig(hidden=(16, 16), batch_size=32, loss=loss)
+    agent = _filled_agent(cfg, reward_scale=3.0)     # |δ| on both sides of κ = 1
+    agent.target.params[:] += 0.1 * np.random.default_rng(2).normal(size=agent.target.n_params)
+    blk = agent.buffer.sample_block(32).copy()
+    _, g = agent.loss_and_grad(blk)
+    g = g.copy()
+    delta = agent._delta
+    if loss == "huber":
+        assert 0 < np.sum(np.abs(delta) > 1) < len(delta)
+    fd = _fd_grad(lambda: agent.loss_and_grad(blk)[0], agent.online.params)
+    assert _rel_err(g, fd) < 1e-6
+
+
+def test_td_loss_value_is_mean_huber_of_td_error():
+    cfg = dq.DQNConfig(hidden=(8,), batch_size=16)
+    agent = _filled_agent(cfg, reward_scale=3.0)
+    blk = agent.buffer.sample_block(16).copy()
+    loss, _ = agent.loss_and_grad(blk)
+    d = blk.shape[0]
+    s, s2 = blk[:4].T, blk[5:9].T
+    a = blk[10:13].argmax(axis=0)
+    r, nd = blk[13], blk[14]
+    y = r + 0.99 * nd * agent.target.forward(s2).max(axis=1)
+    delta = agent.online.forward(s)[np.arange(16), a] - y
+    huber = np.where(np.abs(delta) <= 1, 0.5 * delta**2, np.abs(delta) - 0.5)
+    assert d == 15
+    assert abs(loss - huber.mean()) < 1e-12
+
+
+def test_adam_single_step_matches_hand_arithmetic():
+    p = np.array([1.0, -2.0, 0.5])
+    g = np.array([0.3, -4.0, 1e-9])
+    opt = dq.Adam(p, lr=0.01, beta1=0.9, beta2=0.999, eps=1e-8)
+    opt.step(g)
+    m = 0.1 * g
+    v = 0.001 * g**2
+    m_hat, v_hat = m / (1 - 0.9), v / (1 - 0.999)
+    expected = np.array([1.0, -2.0, 0.5]) - 0.01 * m_hat / (np.sqrt(v_hat) + 1e-8)
+    np.testing.assert_allclose(p, expected, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(opt.m, m, rtol=1e-15)
+    np.testing.assert_allclose(opt.v, v, rtol=1e-15)
+
+
+def test_adam_minimises_a_quadratic():
+    c = np.array([3.0, -1.0, 0.5, 10.0])
+    scale = np.array([1.0, 10.0, 0.1, 100.0])          # ill-conditioned: Adam is diagonal
+    p = np.zeros(4)
+    opt = dq.Adam(p, lr=0.05)
+    for _ in range(3000):
+        opt.step(scale * (p - c))                      # ∇ ½ Σ scale (p − c)²
+    assert np.max(np.abs(p - c)) < 1e-3
+
+
+def test_subnormal_flush_zeroes_only_tiny_moments():
+    p = np.zeros(3)
+    opt = dq.Adam(p, lr=1e-3, flush_every=1, flush_threshold=1e-30)
+    opt.M[:] = [5e-320, -1e-31, 1e-20]
+    opt.V[:] = [5e-320, 1e-31, 1e-20]
+    opt.step(np.zeros(3))
+    assert opt.M.tolist() == [0.0, 0.0, 1e-20 * 0.9]
+    assert opt.V.tolist() == [0.0, 0.0, 1e-20 * 0.999]
+
+
+def test_unflushed_moment_of_a_dead_unit_sticks_in_the_subnormals():
+    p = np.zeros(1)
+    opt = dq.Adam(p, lr=1e-3, flush_every=0)
+    opt.step(np.ones(1))
+    for _ in range(8000):                              # gradient exactly 0 afterwards
+        opt.step(np.zeros(1))
+    stuck = opt.M[0]
+    assert 0.0 < stuck < np.finfo(float).tiny          # subnormal, not 0
+    for _ in range(1000):
+        opt.step(np.zeros(1))
+    assert opt.M[0] == stuck                           # β1 · M rounds back to M: it never leaves
+
+
+def test_replay_wraps_around_and_keeps_the_newest():
+    buf = dq.ReplayBuffer(5, 2, 2, np.random.default_rng(0))
+    for start in (0, 3, 6):                            # 9 transitions into 5 slots
+        n = 3
+        r = np.arange(start, start + n, dtype=float)
+        buf.add(np.c_[r, r], np.zeros(n, int), r, np.c_[r, -r], np.zeros(n, bool))
+    assert buf.size == 5 and buf.pos == 4
+    stored = buf.stored()
+    assert stored["reward"].tolist() == [5.0, 6.0, 7.0, 8.0, 4.0]   # slot 3 got transition 8
+    np.testing.assert_array_equal(stored["next_obs"][:, 1], -stored["reward"])
+
+
+def test_replay_samples_only_filled_slots_uniformly():
+    buf = dq.ReplayBuffer(100, 1, 2, np.random.default_rng(0))
+    n = 7
+    r = np.arange(n, dtype=float) + 1.0
+    buf.add(r[:, None], np.ones(n, int), r, r[:, None], np.zeros(n, bool))
+    batch = buf.sample(7000)
+    counts = np.bincount(batch["reward"].astype(int), minlength=n + 1)
+    assert counts[0] == 0                              # never an empty (zero) slot
+    assert counts[1:].min() > 850 and counts[1:].max() < 1150   # 1000 ± 4.8σ
+    assert np.all(batch["action"] == 1)
+    np.testing.assert_array_equal(batch["obs"][:, 0], batch["reward"])
+
+
+def test_truncation_bootstraps_and_termination_does_not():
+    cfg = dq.DQNConfig(seed=0, learning_starts=10**6, eval_every=0)
+    _, agent = dq.train(envs.CartPole(), cfg, episodes=3)
+    term = agent.buffer.stored()["terminated"]
+    assert term.sum() == 3 and term[-1]                 # one termination per random episode
+    _, agent = dq.train(envs.Pendulum(), cfg, episodes=2)
+    term = agent.buffer.stored()["terminated"]
+    assert agent.buffer.size == 400 and not term.any()  # 200-step truncations bootstrap
+
+
+def test_short_cartpole_run_improves_return():
+    cfg = dq.DQNConfig(seed=0)
+    hist, agent = dq.train(envs.CartPole(), cfg, episodes=100)   # measured: 19.2 -> 157.2
+    assert hist["return"][:10].mean() < 40
+    assert dq.evaluate(agent, envs.CartPole(), 10, seed=123).mean() >= 120
+
+
+def test_same_seed_gives_bitwise_identical_training():
+    cfg = dq.DQNConfig(seed=3, learning_starts=100, eval_every=5)
+    h1, a1 = dq.train(envs.CartPole(), cfg, episodes=25)
+    h2, a2 = dq.train(envs.CartPole(), cfg, episodes=25)
+    for key in ("return", "length", "loss", "epsilon", "eval_return"):
+        assert np.array_equal(h1[key], h2[key], equal_nan=True), key
+    assert np.array_equal(a1.online.params, a2.online.params)
+    assert not np.isnan(h1["loss"][-1])
+    h3, _ = dq.train(envs.CartPole(), dq.DQNConfig(seed=4, learning_starts=100, eval_every=5),
+                     episodes=25)
+    assert not np.array_equal(h1["return"], h3["return"])
+
+
+def test_save_load_gives_same_greedy_actions(tmp_path):
+    agent = _filled_agent(dq.DQNConfig(seed=5))
+    for _ in range(20):
+        agent.update()
+    path = tmp_path / "agent.npz"
+    agent.save(path)
+    loaded = dq.DQNAgent.load(path)
+    obs = np.random.default_rng(0).normal(size=(200, 4)) * 2
+    a1 = [agent.greedy_action(o) for o in obs]
+    a2 = [loaded.greedy_action(o) for o in obs]
+    assert a1 == a2 and len(set(a1)) > 1
+    assert np.array_equal(agent.online.params, loaded.online.params)
+    assert loaded.config == agent.config
+
+
+def test_reward_fn_rewards_are_what_reach_replay():
+    seen = []
+
+    def reward_fn(next_obs):
+        seen.append(next_obs.copy())
+        return 0.25 + np.arange(len(next_obs), dtype=float)
+
+    cfg = dq.DQNConfig(seed=0, learning_starts=10**6, eval_every=0, reward_scale=2.0)
+    hist, agent = dq.train(envs.CartPole(), cfg, episodes=4, reward_fn=reward_fn)
+    expected = 2.0 * np.concatenate([0.25 + np.arange(len(s)) for s in seen])
+    stored = agent.buffer.stored()
+    np.testing.assert_array_equal(stored["reward"], expected)
+    np.testing.assert_array_equal(stored["next_obs"], np.concatenate(seen))
+    np.testing.assert_array_equal(hist["return"], hist["length"].astype(float))  # env: +1/step
+    np.testing.assert_allclose(hist["imitation_return"],
+                               [np.sum(0.25 + np.arange(len(s))) for s in seen])
+
+
+def test_history_has_the_contract_keys_and_lengths():
+    hist, _ = dq.train(envs.CartPole(), dq.DQNConfig(seed=1, eval_every=2), episodes=5)
+    for key in ("return", "imitation_return", "length", "loss", "epsilon",
+                "time_env", "time_act", "time_learn", "time_reward"):
+        assert hist[key].shape == (5,), key
+    assert np.isnan(hist["imitation_return"]).all()
+    assert hist["eval_episode"].tolist() == [2, 4, 5]
+    assert (hist["time_env"] > 0).all() and (hist["time_reward"] == 0).all()
+    assert hist["epsilon"][0] == 1.0 and np.all(np.diff(hist["epsilon"]) < 0)
+
+
+def test_gymnasium_env_trains_through_the_same_code_path():
+    gym = pytest.importorskip("gymnasium", reason="Gymnasium is the test oracle env")
+    env = gym.make("CartPole-v1", max_episode_steps=200)
+    hist, agent = dq.train(env, dq.DQNConfig(seed=0, learning_starts=50), episodes=10)
+    assert agent.obs_dim == 4 and agent.n_actions == 2
+    assert hist["length"].sum() == agent.buffer.size
+    assert np.isfinite(hist["loss"][-1])
+
+
+@pytest.mark.parametrize("field,value", [("lr", 0.0), ("lr", -1e-3), ("buffer_size", 0),
+                                         ("batch_size", 0), ("gamma", 1.5), ("gamma", -0.1),
+                                         ("eps_start", 1.01), ("eps_end", -0.5),
+                                         ("max_steps", 0), ("hidden", (64, 0)),
+                                         ("loss", "l1"), ("adam_beta2", 1.0)])
+def test_bad_config_values_raise_naming_the_field(field, value):
+    with pytest.raises((ValueError, TypeError), match=field.split("_")[0]):
+        dq.DQNConfig(**{field: value})
+
+
+def test_batch_larger_than_buffer_raises():
+    with pytest.raises(ValueError, match="batch_size.*buffer_size=100.*200"):
+        dq.DQNConfig(buffer_size=100, batch_size=200)
+
+
+def test_bad_observations_raise_naming_obs():
+    agent = dq.DQNAgent(4, 2, dq.DQNConfig())
+    with pytest.raises(ValueError, match=r"obs must have shape \(4,\).*\(3,\)"):
+        agent.greedy_action(np.zeros(3))
+    with pytest.raises(ValueError, match="obs must be finite"):
+        agent.greedy_action(np.array([0.0, np.nan, 0.0, 0.0]))
+
+
+def test_bad_reward_fn_output_raises_naming_reward_fn():
+    cfg = dq.DQNConfig(seed=0, eval_every=0)
+    with pytest.raises(ValueError, match=r"reward_fn must return shape \(\d+,\)"):
+        dq.train(envs.CartPole(), cfg, episodes=1, reward_fn=lambda s: np.zeros(len(s) - 1))
+    with pytest.raises(ValueError, match="reward_fn returned non-finite"):
+        dq.train(envs.CartPole(), cfg, episodes=1,
+                 reward_fn=lambda s: np.full(len(s), np.nan))
+    with pytest.raises(TypeError, match="reward_fn must be callable"):
+        dq.train(envs.CartPole(), cfg, episodes=1, reward_fn=3)
+    with pytest.raises(ValueError, match="episodes must be an int >= 1, got 0"):
+        dq.train(envs.CartPole(), cfg, episodes=0)
 
 
 # =========================================================================================
