@@ -3,13 +3,13 @@
 Paper map (combining_experts_ot.tex)
     Appendix table "Implementation details"  -> DQNConfig (paper values marked "paper")
     Sec. 3.3 "Algorithmic Details" (a DQN trained on episode-end rewards) -> train
-    DQN of [1] (TD target, replay, ε-greedy) with the target network of [2] -> DQNAgent
+    DQN of [7] (TD target, replay, ε-greedy) with the target network of [8] -> DQNAgent
 
 Notation
     s, a, r, s'     state (obs_dim,), action in {0..A-1}, reward, next state
     Q(s, ·)         online network output (A,);  Q⁻ the target network
     y               TD target r + γ(1 − terminated)·Q⁻(s', a*), a* = argmax_a Q(s', a)
-                    (double DQN [6]; a* = argmax_a Q⁻(s', a) with double_dqn=False)
+                    (double DQN [11]; a* = argmax_a Q⁻(s', a) with double_dqn=False)
     B, A, d         batch size, number of actions, observation dimension
 
 Layout used for speed (see DQNConfig and benchmarks): every layer stores [W | b] as one
@@ -19,14 +19,14 @@ Layout used for speed (see DQNConfig and benchmarks): every layer stores [W | b]
 Run:  python dqn_numpy.py   (trains CartPole from envs.py)
 Test: python -m pytest -q test_smmotil.py ; python -m pytest --doctest-modules dqn_numpy.py
 
-References
-    [1] V. Mnih et al. Playing Atari with deep reinforcement learning. arXiv:1312.5602, 2013.
-    [2] V. Mnih et al. Human-level control through deep RL. Nature 518:529-533, 2015.
-    [3] D. P. Kingma, J. Ba. Adam: a method for stochastic optimization. ICLR 2015.
-    [4] P. J. Huber. Robust estimation of a location parameter. Ann. Math. Stat. 35, 1964.
-    [5] I. Sebag, S. Cohen, M. P. Deisenroth. On combining expert demonstrations in imitation
+References (numbered as in the README)
+    [1] I. Sebag, S. Cohen, M. P. Deisenroth. On combining expert demonstrations in imitation
         learning via optimal transport (the paper, shared/paper/combining_experts_ot.tex).
-    [6] H. van Hasselt, A. Guez, D. Silver. Deep RL with double Q-learning. AAAI 2016.
+    [7] V. Mnih et al. Playing Atari with deep reinforcement learning. arXiv:1312.5602, 2013.
+    [8] V. Mnih et al. Human-level control through deep RL. Nature 518:529-533, 2015.
+    [9] D. P. Kingma, J. Ba. Adam: a method for stochastic optimization. ICLR 2015.
+    [10] P. J. Huber. Robust estimation of a location parameter. Ann. Math. Stat. 35, 1964.
+    [11] H. van Hasselt, A. Guez, D. Silver. Deep RL with double Q-learning. AAAI 2016.
 """
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ _STREAMS = ("init", "explore", "replay", "env_reset", "eval")
 
 @dataclass(frozen=True)
 class DQNConfig:
-    """Every DQN hyperparameter; the paper's appendix table where it gives one [5].
+    """Every DQN hyperparameter; the paper's appendix table where it gives one [1].
 
     Examples
     --------
@@ -55,7 +55,7 @@ class DQNConfig:
     seed: int = 0
     """Root of every random stream (init, exploration, replay, env resets, evaluation)."""
     hidden: tuple = (64, 64)
-    """ReLU hidden widths (not in the paper): 64-64 meets both issue-3 bars (_bench_dqn)."""
+    """ReLU hidden widths (not in the paper): 64-64 meets both issue-3 bars (benchmarks.py --quality-bars)."""
     lr: float = 1e-3
     """Adam step size (paper: 1e-3)."""
     gamma: float = 0.99
@@ -75,23 +75,23 @@ class DQNConfig:
     learning_starts: int = 500
     """Stored transitions before the first update (not in the paper; not tuned)."""
     train_every: int = 1
-    """Env steps per gradient update (not in the paper); 1 as in [1]."""
+    """Env steps per gradient update (not in the paper); 1 as in [7]."""
     target_update_every: int = 200
-    """Updates between hard target copies [2] (not in paper); Pendulum 8/10 seeds, 7/10 at 500."""
+    """Updates between hard target copies [8] (not in paper); Pendulum 8/10 seeds, 7/10 at 500."""
     double_dqn: bool = True
-    """Bootstrap with Q⁻(s', argmax Q(s', ·)) [6]; Pendulum bar: 8/10 seeds, 2/4 without."""
+    """Bootstrap with Q⁻(s', argmax Q(s', ·)) [11]; Pendulum bar: 8/10 seeds, 2/4 without."""
     loss: str = "huber"
-    """'huber' [4] (bounded gradient, as [2]) or 'mse'; both 2/4 Pendulum seeds (no double)."""
+    """'huber' [10] (bounded gradient, as [8]) or 'mse'; both 2/4 Pendulum seeds (no double)."""
     huber_delta: float = 1.0
-    """Huber threshold κ: quadratic for |δ| ≤ κ, linear beyond (as in [2])."""
+    """Huber threshold κ: quadratic for |δ| ≤ κ, linear beyond (as in [8])."""
     reward_scale: float = 1.0
     """Factor on rewards entering replay (returns logged unscaled); 0.1 gave the same 8/10."""
     adam_beta1: float = 0.9
-    """Adam first-moment decay [3]."""
+    """Adam first-moment decay [9]."""
     adam_beta2: float = 0.999
-    """Adam second-moment decay [3]."""
+    """Adam second-moment decay [9]."""
     adam_eps: float = 1e-8
-    """Adam ε in the denominator [3]."""
+    """Adam ε in the denominator [9]."""
     flush_every: int = 50
     """Updates between zeroing Adam moments below flush_threshold (0 disables); speed lever."""
     flush_threshold: float = 1e-30
@@ -292,7 +292,7 @@ class MLP:
 
 # ---------------------------------------------------------------------------- Adam
 class Adam:
-    """Adam [3] updating a flat parameter vector in place, with explicit bias correction.
+    """Adam [9] updating a flat parameter vector in place, with explicit bias correction.
 
     m_t = β1 m + (1−β1) g,   v_t = β2 v + (1−β2) g²,
     θ ← θ − lr · m̂_t / (√v̂_t + ε),  m̂_t = m_t / (1−β1ᵗ),  v̂_t = v_t / (1−β2ᵗ).
@@ -368,7 +368,7 @@ class Adam:
 
 # -------------------------------------------------------------------- replay buffer
 class ReplayBuffer:
-    """Fixed-capacity ring buffer of transitions (s, a, r, s', terminated) [1].
+    """Fixed-capacity ring buffer of transitions (s, a, r, s', terminated) [7].
 
     Stored transposed, one column per transition, rows
     [s (d), 1, s' (d), 1, one-hot a (A), r, 1 − terminated], so that one ``np.take``
@@ -471,9 +471,10 @@ def epsilon_at(episode, config):
     ``eps_decay_episodes`` episodes, then eps_end.
 
     Per episode, not per step, so one schedule suits both tasks: CartPole's early
-    episodes are ~20 steps, Pendulum's always 200. Measured (seeds passing the issue-3 bar
-    out of 10, ``_bench_dqn.quality_bar``), CartPole / Pendulum: 75 episodes 9 / 9;
-    100 episodes 8 / 10; per step over 10k steps 9 / 8; over 20k steps 8 / 10.
+    episodes are ~20 steps, Pendulum's always 200. Measured while choosing (seeds passing
+    the issue-3 bar out of 10; ``python benchmarks.py --quality-bars`` remeasures the
+    default), CartPole / Pendulum: 75 episodes 9 / 9; 100 episodes 8 / 10; per step over
+    10k steps 9 / 8; over 20k steps 8 / 10.
     """
     if episode >= config.eps_decay_episodes:
         return config.eps_end
@@ -482,8 +483,8 @@ def epsilon_at(episode, config):
 
 
 class DQNAgent:
-    """DQN [1] with a hard-synchronised target network [2] and (by default) the double-DQN
-    target [6], trained by Adam [3] on a uniform replay buffer.
+    """DQN [7] with a hard-synchronised target network [8] and (by default) the double-DQN
+    target [11], trained by Adam [9] on a uniform replay buffer.
 
     Parameters
     ----------
@@ -515,7 +516,7 @@ class DQNAgent:
         self._b = 0                                    # batch size of the TD buffers
 
     def sync_target(self):
-        """Copy online weights into the target network Q⁻ [2]."""
+        """Copy online weights into the target network Q⁻ [8]."""
         np.copyto(self.target.params, self.online.params)
 
     def q_values(self, obs):
@@ -551,7 +552,7 @@ class DQNAgent:
         self.optim.step(grad)
         self.n_updates += 1
         if self.n_updates % self.config.target_update_every == 0:
-            self.sync_target()                                   # target-network sync [2]
+            self.sync_target()                                   # target-network sync [8]
         return loss
 
     def loss_and_grad(self, blk):
@@ -565,7 +566,7 @@ class DQNAgent:
         Returns
         -------
         loss : float
-            (1/B) Σ ρ(δ_i), δ = Q(s, a) − y, ρ Huber [4] or δ²/2.
+            (1/B) Σ ρ(δ_i), δ = Q(s, a) − y, ρ Huber [10] or δ²/2.
         grad : ndarray (n_params,)
             dloss/dparams (the online network's internal buffer).
         """
@@ -578,12 +579,12 @@ class DQNAgent:
             self._qm, self._dq = np.empty((self.n_actions, b)), np.empty((self.n_actions, b))
         x2 = blk[buf.s2_rows]
         y = self._y
-        if cfg.double_dqn:                                       # a* = argmax_a Q(s', a) [6]
+        if cfg.double_dqn:                                       # a* = argmax_a Q(s', a) [11]
             a_star = self.online.forward_t(x2).argmax(axis=0)
             np.copyto(y, self.target.forward_t(x2)[a_star, self._arange])   # Q⁻(s', a*)
         else:
             np.maximum.reduce(self.target.forward_t(x2), axis=0, out=y)    # max Q⁻(s', ·)
-        # TD target [1]: y = r + γ (1 − terminated) max_a' Q⁻(s', a') (the max replaced
+        # TD target [7]: y = r + γ (1 − terminated) max_a' Q⁻(s', a') (the max replaced
         # by Q⁻(s', a*) under double DQN). Truncated transitions were stored with
         # terminated = 0, so they bootstrap; terminated ones do not.
         y *= blk[buf.nd_row]

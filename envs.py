@@ -1,13 +1,13 @@
 """Pendulum and CartPole with pole length and mass as honest parameters, matching Gymnasium.
 
-The paper [4] trains experts and agents on Pendulum and CartPole whose length and mass vary.
+The paper [1] trains experts and agents on Pendulum and CartPole whose length and mass vary.
 Both environments are written out here in plain Python (``math`` on floats, one NumPy
-array per step for the observation) so every equation is visible; Gymnasium [2] (the
-successor of OpenAI Gym [1]) is only a test oracle and is never imported here.
+array per step for the observation) so every equation is visible; Gymnasium [13] (the
+successor of OpenAI Gym [12]) is only a test oracle and is never imported here.
 
 Paper map
     Sec. 4, "Pendulum-v0"         -> ``Pendulum(version="v0")`` (default "v1": Gymnasium's)
-    Sec. 4, "CartPole-v0"         -> ``CartPole`` (physics of [3]; v0 = 200-step limit)
+    Sec. 4, "CartPole-v0"         -> ``CartPole`` (physics of [14]; v0 = 200-step limit)
     Table 1, agent and experts    -> ``PAPER_EXPERTS``, ``expert_params``
     App. Table 2, max steps 200   -> ``max_steps=200`` (both constructors)
 
@@ -15,16 +15,17 @@ Notation: θ angle from upright (rad), θ̇ its rate (rad/s), u torque (N m), F 
 position (m), l length (m; CartPole: HALF the pole), m, m_c, m_p masses (kg), g (m/s²).
 
 API as Gymnasium's: ``reset(seed=None) -> (obs, info)``, ``step(action) -> (obs, reward,
-terminated, truncated, info)``, obs float64. Test: ``python -m pytest -q _tests_envs.py``.
+terminated, truncated, info)``, obs float64.
+Test: ``python -m pytest -q --doctest-modules test_smmotil.py envs.py``.
 
-References
-    [1] G. Brockman et al., "OpenAI Gym", arXiv:1606.01540, 2016.
-    [2] M. Towers et al., "Gymnasium: A Standard Interface for Reinforcement Learning
-        Environments", arXiv:2407.17032, 2024.
-    [3] A. G. Barto, R. S. Sutton, C. W. Anderson, "Neuronlike adaptive elements that can
-        solve difficult learning control problems", IEEE Trans. SMC 13(5):834-846, 1983.
-    [4] I. Sebag, S. Cohen, M. P. Deisenroth, "On Combining Expert Demonstrations in
+References (numbered as in the README)
+    [1] I. Sebag, S. Cohen, M. P. Deisenroth, "On Combining Expert Demonstrations in
         Imitation Learning via Optimal Transport" (shared/paper/combining_experts_ot.tex).
+    [12] G. Brockman et al., "OpenAI Gym", arXiv:1606.01540, 2016.
+    [13] M. Towers et al., "Gymnasium: A Standard Interface for Reinforcement Learning
+        Environments", arXiv:2407.17032, 2024.
+    [14] A. G. Barto, R. S. Sutton, C. W. Anderson, "Neuronlike adaptive elements that can
+        solve difficult learning control problems", IEEE Trans. SMC 13(5):834-846, 1983.
 """
 
 import math
@@ -36,7 +37,7 @@ import numpy as np
 __all__ = ["Pendulum", "CartPole", "make", "PAPER_EXPERTS", "expert_params"]
 
 # ----------------------------------------------------------------------------------------
-# Constants of the two tasks (values of Gymnasium 1.4 [2] and gym <= 0.20 [1]).
+# Constants of the two tasks (values of Gymnasium 1.4 [13] and gym <= 0.20 [12]).
 # ----------------------------------------------------------------------------------------
 
 PENDULUM_DT = 0.05
@@ -68,7 +69,7 @@ CARTPOLE_REWARD = 1.0
 PENDULUM_VERSIONS = ("v0", "v1")
 """Supported Pendulum integrator orders (see ``Pendulum``)."""
 
-# Table 1 of the paper [4]. Each experiment varies ONE key of the agent dict; an expert's
+# Table 1 of the paper [1]. Each experiment varies ONE key of the agent dict; an expert's
 # constructor kwargs are the agent dict with that key replaced (see ``expert_params``).
 PAPER_EXPERTS = MappingProxyType({
     "Pendulum": MappingProxyType({
@@ -217,6 +218,20 @@ class _EpisodeMixin:
             f"at step {self._elapsed}); call reset() or assign env.state to start a new one")
 
     @property
+    def state(self):
+        """Physical state as a tuple of floats named by ``STATE_NAMES`` (None before the
+        first reset): Pendulum ``(θ, θ̇)``, CartPole ``(x, ẋ, θ, θ̇)``.
+
+        Assigning a sequence of that many finite numbers starts a new episode from that
+        state (step counter back to 0), so a test can start two implementations alike.
+        """
+        return self._state
+
+    @state.setter
+    def state(self, value):
+        self._start_episode(_checked_state(value, self.STATE_NAMES, type(self).__name__))
+
+    @property
     def elapsed_steps(self):
         """Number of ``step`` calls since the last ``reset`` / ``state`` assignment."""
         return self._elapsed
@@ -232,7 +247,7 @@ class _EpisodeMixin:
 # ----------------------------------------------------------------------------------------
 
 class Pendulum(_EpisodeMixin):
-    r"""Inverted-pendulum swing-up with length and mass, discretised torques (Gym [1], [2]).
+    r"""Inverted-pendulum swing-up with length and mass, discretised torques (Gym [12], [13]).
 
     A uniform rod of mass ``m`` and length ``l`` hangs from a frictionless pivot; a torque
     ``u`` at the pivot must swing it up and hold it upright. ``θ = 0`` is upright (the goal),
@@ -322,6 +337,8 @@ class Pendulum(_EpisodeMixin):
 
     obs_dim = 3
     """Length of the observation vector."""
+    STATE_NAMES = ("theta", "theta_dot")
+    """Names of the components of ``state``."""
 
     def __init__(self, length=1.0, mass=1.0, gravity=10.0,
                  torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=200, version="v1"):
@@ -379,19 +396,6 @@ class Pendulum(_EpisodeMixin):
     def torque_coefficient(self):
         """3/(m l²) (1/(kg m²)): θ̈ per N m of torque, from the current parameters."""
         return 3.0 / (self._mass * (self._length * self._length))
-
-    @property
-    def state(self):
-        """Physical state ``(θ, θ̇)`` as floats (None before the first reset).
-
-        Assigning a length-2 sequence of finite numbers starts a new episode from that
-        state (step counter back to 0).
-        """
-        return self._state
-
-    @state.setter
-    def state(self, value):
-        self._start_episode(_checked_state(value, ("theta", "theta_dot"), "Pendulum"))
 
     def reset(self, seed=None):
         """Draw a start state; return ``(obs, {})``.
@@ -464,7 +468,7 @@ class Pendulum(_EpisodeMixin):
 # ----------------------------------------------------------------------------------------
 
 class CartPole(_EpisodeMixin):
-    r"""Cart-pole balancing (Barto, Sutton & Anderson [3]; Gym/Gymnasium CartPole [1], [2]).
+    r"""Cart-pole balancing (Barto, Sutton & Anderson [14]; Gym/Gymnasium CartPole [12], [13]).
 
     A pole is hinged on a cart that moves on a frictionless track; pushing the cart left or
     right must keep the pole upright and the cart on the track. ``θ = 0`` is upright and
@@ -557,6 +561,8 @@ class CartPole(_EpisodeMixin):
 
     obs_dim = 4
     """Length of the observation vector."""
+    STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")
+    """Names of the components of ``state``."""
     n_actions = 2
     """Number of discrete actions (push left, push right)."""
 
@@ -588,20 +594,6 @@ class CartPole(_EpisodeMixin):
     def polemass_length(self):
         """m_p l (kg m), from the current parameters."""
         return self._masspole * self._length
-
-    @property
-    def state(self):
-        """Physical state ``(x, ẋ, θ, θ̇)`` as floats (None before the first reset).
-
-        Assigning a length-4 sequence of finite numbers starts a new episode from that
-        state (step counter back to 0).
-        """
-        return self._state
-
-    @state.setter
-    def state(self, value):
-        self._start_episode(
-            _checked_state(value, ("x", "x_dot", "theta", "theta_dot"), "CartPole"))
 
     def reset(self, seed=None):
         """Draw a start state; return ``(obs, {})``.

@@ -1,7 +1,7 @@
 """Sliced (multi-marginal) optimal-transport imitation rewards, SCOTIL and SMMOTIL, in NumPy.
 
-Reference implementation of [1], Sec. 2.1-3.2, with the equations corrected as listed in
-``notes/math.md`` (each function's docstring names the erratum it fixes).
+Reference implementation of [1], Sec. 2-4, with the equations corrected as listed in the
+README and ``shared/notes/math.md`` (each function's docstring names the erratum it fixes).
 
 Paper map (equation / section -> function)
     Eq. (2)  1D W2^2 of sorted atoms       -> w2_1d_costs (per-atom, any sizes and weights)
@@ -12,8 +12,11 @@ Paper map (equation / section -> function)
     Eq. (4)  sliced multi-marginal SMW^2   -> sliced_mw2_squared
     Eq. (6)  SMMOTIL per-state cost        -> sliced_mw2_costs, barycenter_w2_costs
     Sec. 3.3 cost -> RL reward, states     -> cost_to_reward, Standardizer
-    ---- imitation half (appended by the lead) -------------------------------------------
-    Sec. 3.3, Sec. 4 imitation loop        -> imitate, run_experiment, main  (below)
+    ---- the experiment (needs envs.py and dqn_numpy.py) -----------------------------------
+    Sec. 4 / Table 1, experts and demos    -> train_expert, ensure_experts, load_experts
+    Sec. 3.3, DQN on episode-end rewards   -> imitation_reward_fn, imitate (controls: control)
+    Figure 3, 4 panels x 10 seeds          -> run_experiment, summarize, plot_figure3
+    command line                           -> main (``python smmotil.py [--quick] --help``)
 
 Notation
     θ (theta)  (K, d) unit directions θ_k on S^{d-1}
@@ -23,10 +26,10 @@ Notation
     P          number of experts (paper: 5); d the state dimension
     λ (lam)    weights λ_0..λ_P of the P+1 measures, agent first (λ_a = λ_0), on the simplex
 
-Run the checks: ``python -m pytest -q test_smmotil.py`` and
-``python -m pytest -q --doctest-modules smmotil.py``.
+Run: ``python smmotil.py --quick`` (or the full ``python smmotil.py``).  Test (as CI does):
+``python -m pytest -q --doctest-modules test_smmotil.py smmotil.py envs.py dqn_numpy.py benchmarks.py``.
 
-References
+References (numbered as in the README; [7]-[14] are cited in dqn_numpy.py and envs.py)
     [1] On combining expert demonstrations in imitation learning via optimal transport
         (the paper, ``paper/combining_experts_ot.tex``).
     [2] Cohen, Kumar, Deisenroth. Sliced multi-marginal optimal transport.
@@ -41,12 +44,30 @@ References
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import functools
+import hashlib
+import json
 import numbers
 import operator
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
 
 import numpy as np
+
+# The experiment half needs the two sibling files.  A student who copies this file
+# alone for the optimal-transport functions needs only numpy: without the siblings
+# those functions still work and the experiment functions raise a clear ImportError.
+try:
+    import dqn_numpy
+    import envs
+except ImportError as _missing:  # pragma: no cover - exercised only in a lone copy
+    dqn_numpy = envs = None
+    _MISSING_SIBLINGS = _missing
 
 __all__ = [
     "DIRECTION_NORM_TOL",
@@ -66,6 +87,29 @@ __all__ = [
     "barycenter_w2_costs",
     "cost_to_reward",
     "Standardizer",
+    "SETTINGS",
+    "METHODS",
+    "CONTROLS",
+    "ExpertConfig",
+    "ExperimentConfig",
+    "ExpertSet",
+    "expert_params",
+    "rollout",
+    "train_expert",
+    "ensure_experts",
+    "load_experts",
+    "save_experts",
+    "imitation_reward_fn",
+    "imitate",
+    "control",
+    "run_single",
+    "config_digest",
+    "run_experiment",
+    "summarize",
+    "plot_figure3",
+    "format_experts",
+    "format_verdict",
+    "main",
 ]
 
 # ---------------------------------------------------------------------------------------
@@ -616,7 +660,7 @@ def _barycentric_overwrite(x, lam):
     """As _barycentric(x, lam, axis=1) for a (K, M, L) temporary, which it overwrites.
 
     In place to avoid allocating a second (K, M, L) array per call (measured: the tuple
-    cost dominated SMMOTIL's time beside the sorts; see _bench_ot.py).
+    cost dominated SMMOTIL's time beside the sorts; see benchmarks.py).
     """
     xbar = np.matmul(lam, x)  # (K, L)
     x -= xbar[:, None, :]
@@ -1079,3 +1123,930 @@ class Standardizer:
             raise ValueError(f"states must have shape (n, {d}) or ({d},) with n >= 1, got shape {s.shape}")
         _check_finite(s, "states")
         return (s - self.mean) / self.scale
+
+# =============================================================================
+# Part 2: the paper's experiment (Sec. 3.3, Sec. 4, Table 1, Figure 3)
+# =============================================================================
+# Everything below composes the pieces above with `envs` (the dynamics) and
+# `dqn_numpy` (the learner), imported at the top when they sit next to this file.
+
+
+
+def _need_siblings():
+    if envs is None or dqn_numpy is None:
+        raise ImportError("the experiment half of smmotil.py needs envs.py and dqn_numpy.py "
+                          f"next to it ({_MISSING_SIBLINGS})")
+
+
+REPO_DIR = Path(__file__).resolve().parent
+"""Folder of this file: every default path below hangs off it, never off the cwd."""
+DATA_DIR = REPO_DIR / "data"
+"""Cached expert demonstrations (committed)."""
+RESULTS_DIR = REPO_DIR / "results"
+"""Per-run result files (not committed; `summary.json` of the full run is copied to figures/)."""
+FIGURES_DIR = REPO_DIR / "figures"
+"""The committed PNGs of Figure 3 and the full run's summary."""
+
+SETTINGS = {
+    "pendulum-length": ("Pendulum", "length"),
+    "pendulum-mass": ("Pendulum", "mass"),
+    "cartpole-length": ("CartPole", "length"),
+    "cartpole-mass": ("CartPole", "masscart"),
+}
+"""The four panels of Figure 3: setting -> (environment, parameter varied in Table 1)."""
+METHODS = ("scotil", "smmotil")
+"""The two imitation methods compared by the paper (Sec. 3.1 and 3.2)."""
+CONTROLS = ("true_reward", "constant", "random")
+"""Reference curves without which Figure 3 cannot be read (not in the paper)."""
+RUN_KINDS = METHODS + CONTROLS
+
+
+def _check_pendulum_version(version):
+    if version not in ("v0", "v1"):
+        raise ValueError(f"pendulum_version must be 'v0' or 'v1', got {version!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExpertConfig:
+    """How the experts of Table 1 are trained and their demonstrations recorded."""
+
+    episodes: int = 400
+    """Training episodes per expert; the best greedy checkpoint is kept (paper: not given)."""
+    seeds: tuple = (0, 1)
+    """One DQN per seed is trained and the best by greedy evaluation kept (not in the paper)."""
+    eval_episodes: int = 10
+    """Greedy episodes that measure the expert's return (reported, not used to select)."""
+    demo_seed: int = 2021
+    """Reset seed of the one recorded demonstration (paper: one demonstration per expert)."""
+    pendulum_version: str = "v0"
+    """Pendulum dynamics; the paper used gym's Pendulum-v0 (see envs.Pendulum)."""
+
+    def __post_init__(self):
+        _positive_int(self.episodes, "episodes")
+        _positive_int(self.eval_episodes, "eval_episodes")
+        _positive_int(self.demo_seed, "demo_seed", minimum=0)
+        if not isinstance(self.seeds, tuple) or not self.seeds:
+            raise ValueError(f"seeds must be a non-empty tuple of integers, got {self.seeds!r}")
+        for seed in self.seeds:
+            _positive_int(seed, "seeds", minimum=0)
+        _check_pendulum_version(self.pendulum_version)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    """Everything an imitation or control run depends on besides (setting, method, seed)."""
+
+    episodes: int = 300
+    """Training episodes per run (paper: not given; Figure 3's x axis)."""
+    n_directions: int = 50
+    """K, fresh directions drawn every episode (paper appendix: 50 projections)."""
+    reward_alpha: float = REWARD_ALPHA
+    """α of r = α·exp(−β·n·c): the reward of a state that matches exactly."""
+    reward_beta: float = REWARD_BETA
+    """β of r = α·exp(−β·n·c); n·c is a squared projected gap in standardised units."""
+    smmotil_part: str = "agent"
+    """Which SMMOTIL per-state cost becomes the reward: "agent" or "tuple" (see imitate)."""
+    scotil_atoms: int = 200
+    """Atoms of SCOTIL's subsampled expert measure (paper Sec. 3.1: t, the episode length)."""
+    scotil_exact_pool: bool = False
+    """Ablation: match the whole concatenated pool instead of a subsample (not the paper)."""
+    constant_reward: float = 0.6
+    """Per-step reward of the constant control: the measured mean imitation reward per step
+    of the full run, 0.59-0.66 (`mean_imitation_reward_per_step` in figures/summary.json)."""
+    moving_window: int = 10
+    """Episodes in the moving average of the true return plotted in Figure 3."""
+    final_window: int = 30
+    """Last episodes whose mean true return is a run's final score."""
+    pendulum_version: str = "v0"
+    """Pendulum dynamics for the agent; the paper used gym's Pendulum-v0."""
+    bootstrap_samples: int = 10000
+    """Resamples of the bootstrap confidence interval of SMMOTIL − SCOTIL."""
+    confidence: float = 0.95
+    """Level of that interval."""
+    dqn: object = None
+    """A dqn_numpy.DQNConfig for the learner (None: its defaults); `seed` is set per run."""
+
+    def __post_init__(self):
+        for name in ("episodes", "n_directions", "scotil_atoms", "moving_window",
+                     "final_window", "bootstrap_samples"):
+            _positive_int(getattr(self, name), name)
+        for name in ("reward_alpha", "reward_beta", "constant_reward"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
+                raise TypeError(f"{name} must be a finite real number, got {value!r}")
+        if self.reward_alpha <= 0 or self.reward_beta < 0:
+            raise ValueError(f"reward_alpha must be > 0 and reward_beta >= 0, got "
+                             f"{self.reward_alpha!r} and {self.reward_beta!r}")
+        if self.smmotil_part not in ("agent", "tuple"):
+            raise ValueError(f"smmotil_part must be 'agent' or 'tuple', got {self.smmotil_part!r}")
+        _check_pendulum_version(self.pendulum_version)
+        if not 0.0 < self.confidence < 1.0:
+            raise ValueError(f"confidence must be in (0, 1), got {self.confidence!r}")
+        if self.dqn is not None and (dqn_numpy is None or not isinstance(self.dqn, dqn_numpy.DQNConfig)):
+            raise TypeError(f"dqn must be a dqn_numpy.DQNConfig or None, got {type(self.dqn).__name__}")
+
+    def dqn_config(self, seed, **overrides):
+        """The learner's config of one run: `dqn` (or the defaults) with `seed` set."""
+        _need_siblings()
+        base = dqn_numpy.DQNConfig() if self.dqn is None else self.dqn
+        return dataclasses.replace(base, seed=seed, **overrides)
+
+
+# ---------------------------------------------------------------------------
+# Validation helpers for the runner's arguments
+# ---------------------------------------------------------------------------
+def _check_setting(setting):
+    if setting not in SETTINGS:
+        raise ValueError(f"setting must be one of {sorted(SETTINGS)}, got {setting!r}")
+    return setting
+
+
+def _check_kind(method, allowed=RUN_KINDS):
+    if method not in allowed:
+        raise ValueError(f"method must be one of {list(allowed)}, got {method!r}")
+    return method
+
+
+def _make_env(env_name, params, pendulum_version):
+    """One environment of the experiment, with the paper's Pendulum-v0 ordering."""
+    if env_name == "Pendulum":
+        return envs.make(env_name, version=pendulum_version, **params)
+    return envs.make(env_name, **params)
+
+
+def expert_params(setting):
+    """Constructor parameters of the five experts of one setting (Table 1, via envs)."""
+    _need_siblings()
+    return envs.expert_params(*SETTINGS[_check_setting(setting)])
+
+
+# ---------------------------------------------------------------------------
+# Experts (paper Sec. 4: "we gather diverse optimal expert demonstrations ... using a DQN")
+# ---------------------------------------------------------------------------
+def rollout(env, policy, seed):
+    """One episode of `policy` (a callable obs -> action) in `env` from ``reset(seed)``.
+
+    Returns the state trajectory, the observation after every step s_1..s_T (shape
+    (T, obs_dim)), and the true return.  These are the states the imitation reward of an
+    agent is computed on (dqn_numpy.train passes the next observations to `reward_fn`),
+    so agent and expert measures are built alike.
+    """
+    obs, _ = env.reset(seed=seed)
+    states, total = [], 0.0
+    while True:
+        obs, reward, terminated, truncated, _ = env.step(policy(obs))
+        states.append(obs)
+        total += reward
+        if terminated or truncated:
+            return np.asarray(states, dtype=np.float64), total
+
+
+def train_expert(env_name, params, config=None):
+    """Train one expert DQN on its own dynamics and true reward; record its demonstration.
+
+    Each of ``config.seeds`` trains a DQN that keeps the best greedy checkpoint found
+    during training (dqn_numpy.train); the seed whose agent evaluates best is kept, so the
+    expert is "as good as it can get" within that budget.  The demonstration is one greedy
+    episode from ``reset(seed=config.demo_seed)``.
+
+    Returns
+    -------
+    states : ndarray, shape (T, obs_dim)
+        The demonstration.
+    meta : dict
+        Parameters, training seed, greedy evaluation mean return, demonstration return
+        and length, training wall time.
+    """
+    config = ExpertConfig() if config is None else config
+    _need_siblings()
+    start = time.perf_counter()
+    env = _make_env(env_name, params, config.pendulum_version)
+    eval_env = _make_env(env_name, params, config.pendulum_version)
+    best = None
+    for seed in config.seeds:
+        # each seed keeps its best greedy checkpoint; across seeds the best evaluation wins
+        _, agent = dqn_numpy.train(env, ExperimentConfig().dqn_config(seed), config.episodes,
+                                   eval_env=eval_env)
+        returns = dqn_numpy.evaluate(agent, eval_env, config.eval_episodes,
+                                     seed=config.demo_seed + 1)
+        if best is None or returns.mean() > best[2].mean():
+            best = (seed, agent, returns)
+    seed, agent, returns = best
+    states, demo_return = rollout(eval_env, agent.greedy_action, config.demo_seed)
+    meta = {
+        "env": env_name, "params": dict(params), "train_seed": seed,
+        "seeds_tried": list(config.seeds),
+        "train_episodes": config.episodes, "eval_return_mean": float(np.mean(returns)),
+        "eval_return_std": float(np.std(returns)), "demo_seed": config.demo_seed,
+        "demo_return": float(demo_return), "demo_length": int(len(states)),
+        "seconds": time.perf_counter() - start,
+    }
+    return states, meta
+
+
+@dataclasses.dataclass(frozen=True)
+class ExpertSet:
+    """The five demonstrations of one setting with their metadata."""
+
+    setting: str
+    """Key of SETTINGS."""
+    states: tuple
+    """Five arrays (T_p, obs_dim), in the order of Table 1."""
+    meta: tuple
+    """Five dicts as returned by `train_expert`."""
+
+    def digest(self):
+        """Short hash of the demonstrations: a result computed from other demos is stale."""
+        h = hashlib.sha256()
+        for s in self.states:
+            h.update(np.ascontiguousarray(s).tobytes())
+        return h.hexdigest()[:16]
+
+
+def expert_file(setting, data_dir=DATA_DIR):
+    """Path of the cached demonstrations of one setting."""
+    return Path(data_dir) / f"experts_{setting}.npz"
+
+
+def save_experts(expert_set, data_dir=DATA_DIR):
+    """Write an ExpertSet as .npz (arrays `states_0..4` and a JSON string `meta`), atomically."""
+    arrays = {f"states_{i}": s for i, s in enumerate(expert_set.states)}
+    arrays["meta"] = np.array(json.dumps({"setting": expert_set.setting,
+                                          "experts": list(expert_set.meta)}))
+    _atomic_savez(expert_file(expert_set.setting, data_dir), arrays)
+
+
+def load_experts(setting, data_dir=DATA_DIR):
+    """Read and check the cached demonstrations of one setting.
+
+    Raises
+    ------
+    FileNotFoundError
+        When the file is absent.
+    ValueError
+        When its keys, shapes, dimension, values or parameters are not those of Table 1.
+    """
+    env_name, _ = SETTINGS[_check_setting(setting)]
+    path = expert_file(setting, data_dir)
+    params = list(expert_params(setting))
+    want = {"meta"} | {f"states_{i}" for i in range(len(params))}
+    obs_dim = envs.make(env_name).obs_dim
+    with np.load(path, allow_pickle=False) as f:
+        if set(f.files) != want:
+            raise ValueError(f"demonstration file {path}: expected keys {sorted(want)}, "
+                             f"got {sorted(f.files)}")
+        meta = json.loads(str(f["meta"]))
+        states = tuple(np.array(f[f"states_{i}"]) for i in range(len(params)))
+    for i, s in enumerate(states):
+        if s.ndim != 2 or s.shape[1] != obs_dim or s.shape[0] < 1:
+            raise ValueError(f"demonstration file {path}: states_{i} must have shape "
+                             f"(T >= 1, {obs_dim}), got {s.shape}")
+        if s.dtype != np.float64 or not np.all(np.isfinite(s)):
+            raise ValueError(f"demonstration file {path}: states_{i} must be finite float64, "
+                             f"got dtype {s.dtype}")
+    if meta.get("setting") != setting or [m.get("params") for m in meta.get("experts", [])] != params:
+        raise ValueError(f"demonstration file {path}: metadata is for "
+                         f"{meta.get('setting')!r} with parameters "
+                         f"{[m.get('params') for m in meta.get('experts', [])]}, "
+                         f"expected {setting!r} with {params}")
+    return ExpertSet(setting, states, tuple(meta["experts"]))
+
+
+def _expert_task(args):
+    env_name, params, config = args
+    return train_expert(env_name, params, config)
+
+
+def ensure_experts(settings=tuple(SETTINGS), regenerate=False, executor=None,
+                   data_dir=DATA_DIR, config=None, progress=print):
+    """Load the cached demonstrations of `settings`, training the missing ones.
+
+    Parameters
+    ----------
+    regenerate : bool
+        Retrain every expert of `settings` even when a cache file exists.
+    executor : concurrent.futures.Executor, optional
+        Where the expert trainings run (default: a process pool over the cores).
+
+    Returns
+    -------
+    dict setting -> ExpertSet
+    """
+    config = ExpertConfig() if config is None else config
+    out, todo = {}, []
+    for setting in settings:
+        _check_setting(setting)
+        if not regenerate and expert_file(setting, data_dir).exists():
+            out[setting] = load_experts(setting, data_dir)
+        else:
+            todo.append(setting)
+    if not todo:
+        return out
+    tasks = [(s, i, (SETTINGS[s][0], p, config))
+             for s in todo for i, p in enumerate(expert_params(s))]
+    results = {}
+    with _executor_or_default(executor) as ex:
+        for (s, i, _), (states, meta) in zip(tasks, ex.map(_expert_task, [t for *_, t in tasks])):
+            results[s, i] = (states, meta)
+            progress(f"expert {s} {meta['params']}: eval return {meta['eval_return_mean']:.1f}, "
+                     f"demo length {meta['demo_length']}, {meta['seconds']:.1f}s")
+    for s in todo:
+        n = len(expert_params(s))
+        expert_set = ExpertSet(s, tuple(results[s, i][0] for i in range(n)),
+                               tuple(results[s, i][1] for i in range(n)))
+        save_experts(expert_set, data_dir)
+        out[s] = expert_set
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Imitation (paper Sec. 3.3): DQN on pseudo-rewards computed at the end of each episode
+# ---------------------------------------------------------------------------
+def imitation_reward_fn(method, expert_set, config, rng):
+    """The `reward_fn` of dqn_numpy.train for SCOTIL or SMMOTIL.
+
+    At the end of every episode the agent's states s_1..s_n are standardised with the
+    experts' pooled statistics, K fresh directions are drawn from `rng` (unbiased Monte
+    Carlo, math.md Sec. 5), the per-state costs c_t are computed and turned into rewards
+    r_t = α·exp(−β·n·c_t).
+
+    Cost units.  SCOTIL's c_t sums to SW2²(agent, expert measure).  SMMOTIL's costs are
+    divided by λ_a(1 − λ_a) (λ_a = 1/(P+1), uniform weights): with ``part="agent"`` the
+    result is exactly the per-state SW2² cost to the per-direction expert barycenter, in
+    the same units as SCOTIL's (math.md Sec. 4), so the two methods differ only by their
+    target, mixture vs barycenter.  ``part="tuple"`` (the ablation) adds the experts'
+    spread at the agent state's rank, (1 − λ_a)V_r/(λ_a(1 − λ_a)), which sums to a
+    constant over the episode but varies from state to state with the agent's ranks: it
+    is noise in the per-state reward, hence ``"agent"`` is the default.
+
+    SCOTIL draws its subsample once per run from `rng` (paper Sec. 3.1: one averaged
+    demonstration); ``config.scotil_exact_pool`` matches the whole pool instead.
+    """
+    _check_kind(method, METHODS)
+    scaler = Standardizer.fit(expert_set.states)
+    experts = [scaler.transform(s) for s in expert_set.states]
+    if method == "scotil":
+        if config.scotil_exact_pool:
+            target = np.concatenate(experts, axis=0)
+        else:
+            target = concatenate_and_subsample(experts, config.scotil_atoms, rng)
+    else:
+        lam_a = 1.0 / (len(experts) + 1)
+        unit = 1.0 / (lam_a * (1.0 - lam_a))
+
+    def reward_fn(next_observations):
+        x = scaler.transform(next_observations)
+        theta = sample_directions(config.n_directions, x.shape[1], rng)
+        if method == "scotil":
+            costs = sliced_w2_costs(x, target, theta)
+        elif config.smmotil_part == "agent":
+            costs = barycenter_w2_costs(x, experts, theta)  # = unit * part="agent" cost
+        else:
+            costs = unit * sliced_mw2_costs(x, experts, theta, part="tuple")
+        return cost_to_reward(costs, len(x), alpha=config.reward_alpha, beta=config.reward_beta)
+
+    return reward_fn
+
+
+def _run_seeds(seed, method):
+    """Generators of one run: the DQN seed and the reward's own stream.
+
+    The DQN seed is `seed` itself for every method, so that seed s of SCOTIL, SMMOTIL and
+    the controls share network initialisation and exploration (common random numbers);
+    the reward stream is spawned from (seed, method) and never touches the learner's.
+    """
+    return np.random.default_rng(np.random.SeedSequence([seed, RUN_KINDS.index(method)]))
+
+
+def imitate(method, setting, seed, config=None, expert_set=None):
+    """Train an agent on the agent's dynamics from imitation rewards alone.
+
+    The environment reward is never given to the learner: it is recorded in
+    ``history["return"]`` for evaluation only.  No greedy checkpoint is selected
+    (``keep_best`` and the periodic evaluation are switched off): Figure 3 plots the
+    training curve, and the returned agent is the last one.
+
+    Parameters
+    ----------
+    method : {"scotil", "smmotil"}
+    setting : str, a key of SETTINGS
+    seed : int >= 0
+    config : ExperimentConfig, optional
+    expert_set : ExpertSet, optional
+        Default: the cached demonstrations of `setting` (see `ensure_experts`).
+
+    Returns
+    -------
+    history : dict of ndarray
+        As returned by dqn_numpy.train ("return", "imitation_return", "length", ...).
+    agent : dqn_numpy.DQNAgent
+    """
+    _check_kind(method, METHODS)
+    _check_setting(setting)
+    seed = _positive_int(seed, "seed", minimum=0)
+    config = ExperimentConfig() if config is None else config
+    expert_set = load_experts(setting) if expert_set is None else expert_set
+    env_name, _ = SETTINGS[setting]
+    env = _make_env(env_name, envs.PAPER_EXPERTS[env_name]["agent"], config.pendulum_version)
+    reward_fn = imitation_reward_fn(method, expert_set, config, _run_seeds(seed, method))
+    dqn_config = config.dqn_config(seed, keep_best=False, eval_every=0)
+    return dqn_numpy.train(env, dqn_config, config.episodes, reward_fn=reward_fn)
+
+
+def control(kind, env_name, seed, config=None):
+    """One control run on the agent's dynamics.
+
+    - ``"true_reward"``: the same DQN trained on the environment's reward (upper reference;
+      its best greedy checkpoint is not used, the curve is its training return).
+    - ``"constant"``: the same DQN given ``config.constant_reward`` on every step, a reward
+      with no information about the experts.  On CartPole it is a survival bonus that
+      alone solves the task; on Pendulum it carries no signal at all.
+    - ``"random"``: uniformly random actions (lower reference).
+
+    Returns
+    -------
+    history : dict of ndarray with at least "return" and "length".
+    """
+    _check_kind(kind, CONTROLS)
+    _need_siblings()
+    seed = _positive_int(seed, "seed", minimum=0)
+    config = ExperimentConfig() if config is None else config
+    if env_name not in envs.PAPER_EXPERTS:
+        raise ValueError(f"env_name must be one of {sorted(envs.PAPER_EXPERTS)}, got {env_name!r}")
+    env = _make_env(env_name, envs.PAPER_EXPERTS[env_name]["agent"], config.pendulum_version)
+    if kind == "random":
+        rng = _run_seeds(seed, kind)
+        episodes = [rollout(env, lambda obs: int(rng.integers(env.n_actions)),
+                            int(rng.integers(2**31))) for _ in range(config.episodes)]
+        returns = np.array([total for _, total in episodes])
+        lengths = np.array([len(states) for states, _ in episodes], dtype=np.int64)
+        return {"return": returns, "length": lengths}
+    reward_fn = None
+    if kind == "constant":
+        value = config.constant_reward
+
+        def reward_fn(next_observations):
+            return np.full(len(next_observations), value)
+    dqn_config = config.dqn_config(seed, keep_best=False, eval_every=0)
+    history, _ = dqn_numpy.train(env, dqn_config, config.episodes, reward_fn=reward_fn)
+    return history
+
+
+def run_single(group, method, seed, config, expert_set=None):
+    """One run of the sweep: a pure function of its arguments.
+
+    `group` is a setting for the imitation methods and an environment name for the
+    controls (the controls live on the agent's dynamics, which both settings of an
+    environment share, so they are run once per environment).
+    """
+    start = time.perf_counter()
+    if method in METHODS:
+        history, _ = imitate(method, group, seed, config, expert_set)
+    else:
+        history = control(method, group, seed, config)
+    history = {k: np.asarray(v) for k, v in history.items()}
+    history["seconds"] = np.array(time.perf_counter() - start)
+    return history
+
+
+# ---------------------------------------------------------------------------
+# The sweep: independent runs on any Executor, saved atomically, resumable
+# ---------------------------------------------------------------------------
+RUN_INPUTS = {
+    "scotil": ("n_directions", "reward_alpha", "reward_beta", "scotil_atoms", "scotil_exact_pool"),
+    "smmotil": ("n_directions", "reward_alpha", "reward_beta", "smmotil_part"),
+    "true_reward": (),
+    "constant": ("constant_reward",),
+    "random": (),
+}
+"""ExperimentConfig fields each run kind reads, besides episodes, pendulum_version and dqn.
+
+A saved run is stale only when one of its own inputs changed: changing the constant
+reward recomputes the constant control, not the imitation runs, and the summary's fields
+(windows, bootstrap) recompute nothing."""
+
+
+def config_digest(config, method=None):
+    """Short hash of a config, or of only the fields that runs of `method` read.
+
+    Names a result folder (method None: the whole config) and detects stale saved runs.
+    """
+    fields = dataclasses.asdict(config)
+    if method is not None:
+        keep = ("episodes", "pendulum_version", "dqn") + RUN_INPUTS[method]
+        fields = {k: fields[k] for k in keep}
+    text = json.dumps(fields, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _atomic_savez(path, arrays):
+    """np.savez to a temporary file in the same folder, then rename: never half a file."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp.npz")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are ordinary files
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def result_file(results_dir, group, method, seed):
+    """Path of one run's result."""
+    return Path(results_dir) / f"{group}__{method}__seed{seed:03d}.npz"
+
+
+def _run_meta(group, method, seed, config, demo_digest):
+    return {"group": group, "method": method, "seed": seed, "episodes": config.episodes,
+            "config": config_digest(config, method), "demos": demo_digest}
+
+
+def load_result(path, meta):
+    """A saved run, or None when the file is missing, unreadable or for other inputs."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            saved = json.loads(str(f["meta"]))
+            history = {k: np.array(f[k]) for k in f.files if k != "meta"}
+    except Exception:  # a corrupt file is recomputed, not trusted
+        return None
+    if saved != meta or "return" not in history or history["return"].shape != (meta["episodes"],):
+        return None
+    return history
+
+
+def _task(args):
+    group, method, seed, config, expert_set = args
+    return run_single(group, method, seed, config, expert_set)
+
+
+def _executor_or_default(executor):
+    """The caller's executor (left open), or a process pool over the cores (closed after)."""
+    if executor is not None:
+        return _Borrowed(executor)
+    return concurrent.futures.ProcessPoolExecutor(max_workers=os.cpu_count())
+
+
+class _Borrowed:
+    """Context manager that uses an executor without shutting it down."""
+
+    def __init__(self, executor):
+        self.executor = executor
+
+    def __enter__(self):
+        return self.executor
+
+    def __exit__(self, *exc):
+        return False
+
+
+def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episodes=None,
+                   executor=None, results_dir=RESULTS_DIR, figures_dir=None, config=None,
+                   expert_sets=None, progress=print):
+    """Run the reproduction of Figure 3 and summarise it.
+
+    Every run is an independent pure function of (group, method, seed, config) and is
+    submitted to `executor`; each finished run is saved atomically to `results_dir` as
+    soon as it arrives, so an interrupted experiment resumes where it stopped.  A saved
+    file whose metadata (episodes, config digest, demonstrations digest) does not match,
+    or that cannot be read, is recomputed.
+
+    Parameters
+    ----------
+    settings : sequence of keys of SETTINGS
+    methods : sequence of "scotil", "smmotil", "true_reward", "constant", "random"
+    seeds : int or sequence of int
+        An int n means seeds 0..n−1.
+    episodes : int, optional
+        Overrides ``config.episodes``.
+    executor : concurrent.futures.Executor, optional
+        Any Executor (a Dask ``client.get_executor()``, loky, ...); default a process pool
+        over the machine's cores.  It is not shut down when passed in.
+    results_dir, figures_dir : path-like
+        Where runs and ``summary.json`` go; where the PNGs and a copy of the summary go
+        (default: results_dir).
+    expert_sets : dict setting -> ExpertSet, optional
+        Default: the cached demonstrations.
+    progress : callable(str)
+        Receives one line per finished run, with elapsed time and ETA.
+
+    Returns
+    -------
+    summary : dict (also written to ``results_dir/summary.json``)
+
+    Raises
+    ------
+    RuntimeError
+        After every other run has finished and been saved, when some runs crashed; the
+        message names each failed (group, method, seed).
+    """
+    settings = [_check_setting(s) for s in settings]
+    methods = [_check_kind(m) for m in methods]
+    if not settings or not methods:
+        raise ValueError(f"settings and methods must not be empty, got {settings}, {methods}")
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        seeds = list(range(_positive_int(seeds, "seeds")))
+    else:
+        seeds = [_positive_int(s, "seeds", minimum=0) for s in seeds]
+        if not seeds:
+            raise ValueError("seeds must not be empty")
+    config = ExperimentConfig() if config is None else config
+    if episodes is not None:
+        config = dataclasses.replace(config, episodes=_positive_int(episodes, "episodes"))
+    results_dir = Path(results_dir)
+    figures_dir = results_dir if figures_dir is None else Path(figures_dir)
+    for folder in (results_dir, figures_dir):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = tempfile.NamedTemporaryFile(dir=folder, delete=True)
+            probe.close()
+        except OSError as err:
+            raise ValueError(f"results_dir/figures_dir {folder} cannot be written: {err}") from None
+    if expert_sets is None and any(m in METHODS for m in methods):
+        expert_sets = ensure_experts(settings, progress=progress)
+
+    # the runs: imitation methods per setting, controls once per environment
+    runs = []
+    for m in methods:
+        groups = settings if m in METHODS else sorted({SETTINGS[s][0] for s in settings})
+        runs += [(g, m, s) for g in groups for s in seeds]
+    results, todo = {}, []
+    for g, m, s in runs:
+        digest = expert_sets[g].digest() if m in METHODS else ""
+        meta = _run_meta(g, m, s, config, digest)
+        saved = load_result(result_file(results_dir, g, m, s), meta)
+        if saved is None:
+            todo.append((g, m, s, meta))
+        else:
+            results[g, m, s] = saved
+    progress(f"{len(runs)} runs: {len(runs) - len(todo)} already saved, {len(todo)} to compute")
+
+    failures, start, done = [], time.perf_counter(), 0
+    with _executor_or_default(executor) as ex:
+        futures = {ex.submit(_task, (g, m, s, config, expert_sets.get(g) if m in METHODS else None)):
+                   (g, m, s, meta) for g, m, s, meta in todo}
+        for fut in concurrent.futures.as_completed(futures):
+            g, m, s, meta = futures[fut]
+            done += 1
+            elapsed = time.perf_counter() - start
+            eta = elapsed / done * (len(todo) - done)
+            try:
+                history = fut.result()
+            except Exception as err:  # one crash must not lose the others
+                failures.append((g, m, s, repr(err)))
+                progress(f"[{done}/{len(todo)}] FAILED {g} {m} seed={s}: {err!r}")
+                continue
+            _atomic_savez(result_file(results_dir, g, m, s),
+                          {**history, "meta": np.array(json.dumps(meta))})
+            results[g, m, s] = history
+            final = float(np.mean(history["return"][-config.final_window:]))
+            progress(f"[{done}/{len(todo)}] {g} {m} seed={s}: final return {final:.1f} "
+                     f"({float(history['seconds']):.1f}s) elapsed {elapsed:.0f}s eta {eta:.0f}s")
+
+    summary = summarize(results, settings, methods, seeds, config)
+    summary["failures"] = [list(f) for f in failures]
+    summary["computed_runs"] = len(todo)
+    summary["seconds"] = time.perf_counter() - start
+    for folder in {results_dir, figures_dir}:
+        (folder / "summary.json").write_text(json.dumps(summary, indent=1))
+    plot_figure3(summary, figures_dir)
+    if failures:
+        raise RuntimeError("runs failed (group, method, seed, error): " + "; ".join(map(str, failures)))
+    return summary
+
+
+# ---------------------------------------------------------------------------
+# Summary: curves, final scores, normalised scores, SMMOTIL − SCOTIL interval, verdict
+# ---------------------------------------------------------------------------
+def moving_average(x, window):
+    """Trailing mean over `window` episodes (over the episodes so far for the first ones)."""
+    window = _positive_int(window, "window")
+    x = np.asarray(x, dtype=np.float64)
+    c = np.concatenate(([0.0], np.cumsum(x)))
+    idx = np.arange(1, len(x) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def bootstrap_difference(a, b, samples, confidence, rng):
+    """Percentile bootstrap interval of mean(a) − mean(b), each group resampled on its own.
+
+    Also returns Welch's t statistic and its Welch–Satterthwaite degrees of freedom (no
+    p-value: that would need the Student-t CDF, which numpy does not provide).
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ia = rng.integers(len(a), size=(samples, len(a)))
+    ib = rng.integers(len(b), size=(samples, len(b)))
+    diffs = a[ia].mean(axis=1) - b[ib].mean(axis=1)
+    tail = (1.0 - confidence) / 2.0
+    lo, hi = np.quantile(diffs, [tail, 1.0 - tail])
+    va, vb = (a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)) if min(len(a), len(b)) > 1 else (np.nan, np.nan)
+    t = (a.mean() - b.mean()) / np.sqrt(va + vb) if va + vb > 0 else np.nan
+    df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)) if va + vb > 0 else np.nan
+    return {"difference": float(a.mean() - b.mean()), "ci_low": float(lo), "ci_high": float(hi),
+            "welch_t": float(t), "welch_df": float(df)}
+
+
+SCORES = {
+    "final": "mean true return of the last `final_window` episodes (where the run ends up)",
+    "whole_run": "mean true return over all episodes (the paper's 'constantly higher "
+                 "through the episodes': learning speed counts)",
+}
+"""The two per-seed scores of a run that the summary compares."""
+
+
+def _claim_verdict(test):
+    if test["ci_low"] > 0:
+        return "SMMOTIL above SCOTIL (paper's claim holds)"
+    if test["ci_high"] < 0:
+        return "SCOTIL above SMMOTIL (paper's claim reversed)"
+    return "no significant difference (claim not supported)"
+
+
+def summarize(results, settings, methods, seeds, config):
+    """Per setting and run kind: moving-average curves (mean, std over seeds), the two
+    scores of SCORES (mean, population std over seeds, per seed), the normalised final
+    score (random = 0, true-reward DQN = 1), and for each score the bootstrap interval of
+    SMMOTIL − SCOTIL with the verdict on the paper's claim."""
+    rng = np.random.default_rng(np.random.SeedSequence([len(seeds), config.bootstrap_samples]))
+    out = {"config": dataclasses.asdict(config), "seeds": list(seeds), "scores": SCORES,
+           "settings": {}}
+    for setting in settings:
+        env_name = SETTINGS[setting][0]
+        entry = {"env": env_name, "methods": {}}
+        per_seed = {}
+        for m in methods:
+            g = setting if m in METHODS else env_name
+            runs = [results[g, m, s] for s in seeds if (g, m, s) in results]
+            if not runs:
+                continue
+            curves = np.array([moving_average(r["return"], config.moving_window) for r in runs])
+            per_seed[m] = {"final": np.array([np.mean(r["return"][-config.final_window:]) for r in runs]),
+                           "whole_run": np.array([np.mean(r["return"]) for r in runs])}
+            stats = {"n_seeds": len(runs), "curve_mean": curves.mean(axis=0).tolist(),
+                     "curve_std": curves.std(axis=0).tolist()}
+            for kind, x in per_seed[m].items():
+                stats.update({f"{kind}_mean": float(x.mean()), f"{kind}_std": float(x.std()),
+                              f"{kind}_per_seed": x.tolist()})
+            stats["mean_imitation_reward_per_step"] = (
+                float(np.sum([np.nansum(r["imitation_return"]) for r in runs])
+                      / np.sum([np.sum(r["length"]) for r in runs])) if m in METHODS else None)
+            entry["methods"][m] = stats
+        if "random" in per_seed and "true_reward" in per_seed:
+            lo, hi = per_seed["random"]["final"].mean(), per_seed["true_reward"]["final"].mean()
+            for m, x in per_seed.items():
+                entry["methods"][m]["normalised_score"] = float((x["final"].mean() - lo) / (hi - lo))
+        if "scotil" in per_seed and "smmotil" in per_seed:
+            for kind in SCORES:
+                test = bootstrap_difference(per_seed["smmotil"][kind], per_seed["scotil"][kind],
+                                            config.bootstrap_samples, config.confidence, rng)
+                test["verdict"] = _claim_verdict(test)
+                entry["smmotil_minus_scotil" + ("" if kind == "final" else f"_{kind}")] = test
+        out["settings"][setting] = entry
+    return out
+
+
+STYLE = {"smmotil": ("SMMOTIL", "C0"), "scotil": ("SCOTIL", "C1"),
+         "true_reward": ("DQN on true reward", "k"), "constant": ("constant reward", "C2"),
+         "random": ("random policy", "C7")}
+"""Label and colour of each run kind in Figure 3."""
+
+
+def plot_figure3(summary, figures_dir=None):
+    """The four panels of Figure 3: mean ± std over seeds of the moving true return.
+
+    Writes ``figure3_<setting>.png`` per setting and ``figure3.png`` (all panels) to
+    `figures_dir` when given; returns the matplotlib Figure of all panels.
+    """
+    from matplotlib.figure import Figure  # imported here: the OT half needs numpy only
+
+    def draw(ax, setting, entry):
+        for m, stats in entry["methods"].items():
+            label, colour = STYLE[m]
+            mean, std = np.array(stats["curve_mean"]), np.array(stats["curve_std"])
+            x = np.arange(1, len(mean) + 1)
+            ax.plot(x, mean, color=colour, label=label, lw=1.5)
+            ax.fill_between(x, mean - std, mean + std, color=colour, alpha=0.2, lw=0)
+        ax.set_title(setting)
+        ax.set_xlabel("episode")
+        ax.set_ylabel(f"true return, moving mean ({summary['config']['moving_window']} ep.)")
+
+    items = list(summary["settings"].items())
+    cols = min(2, len(items))
+    rows = -(-len(items) // cols)
+    fig = Figure(figsize=(6 * cols, 4 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax, (setting, entry) in zip(axes, items):
+        draw(ax, setting, entry)
+        if figures_dir is not None:
+            single = Figure(figsize=(6, 4), layout="constrained")
+            ax1 = single.subplots()
+            draw(ax1, setting, entry)
+            ax1.legend(fontsize=8)
+            single.savefig(Path(figures_dir) / f"figure3_{setting}.png", dpi=90)
+    for ax in axes[len(items):]:
+        ax.set_visible(False)
+    axes[0].legend(fontsize=8)
+    if figures_dir is not None:
+        fig.savefig(Path(figures_dir) / "figure3.png", dpi=90)
+    return fig
+
+
+# ---------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------
+QUICK = {"seeds": 3, "episodes": 100}
+"""`--quick`: the reduced sweep for a first look and for CI."""
+
+
+def main(argv=None):
+    """`python smmotil.py [--quick] ...`: reproduce Figure 3 (see --help)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="smmotil.py", description="Reproduce Figure 3 of Sebag, Cohen & Deisenroth (2021): "
+        "SCOTIL vs SMMOTIL imitation of the Table 1 experts, with controls.")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"reduced sweep ({QUICK['seeds']} seeds, {QUICK['episodes']} episodes) "
+                        "into results/quick; the committed figures are not touched")
+    parser.add_argument("--seeds", type=int, default=None, help="number of seeds (default 10)")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help=f"episodes per run (default {ExperimentConfig.episodes})")
+    parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS),
+                        help="panels to run (default: all four)")
+    parser.add_argument("--methods", nargs="+", default=list(RUN_KINDS), choices=list(RUN_KINDS),
+                        help="methods and controls to run (default: all)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count(),
+                        help="processes of the default pool (default: the machine's cores)")
+    parser.add_argument("--results-dir", type=Path, default=None,
+                        help="where runs and summary.json go (default results/full or results/quick)")
+    parser.add_argument("--figures-dir", type=Path, default=None,
+                        help="where the PNGs go (default figures/ for the full run, "
+                        "the results dir for --quick)")
+    parser.add_argument("--regenerate-experts", action="store_true",
+                        help="retrain the 20 experts and overwrite data/experts_*.npz")
+    parser.add_argument("--experts-only", action="store_true",
+                        help="stop after loading (or, with --regenerate-experts, retraining) "
+                        "the experts; prints their table")
+    args = parser.parse_args(argv)
+    seeds = args.seeds if args.seeds is not None else (QUICK["seeds"] if args.quick else 10)
+    episodes = args.episodes if args.episodes is not None else (
+        QUICK["episodes"] if args.quick else ExperimentConfig.episodes)
+    results_dir = args.results_dir or RESULTS_DIR / ("quick" if args.quick else "full")
+    figures_dir = args.figures_dir or (results_dir if args.quick else FIGURES_DIR)
+    start = time.perf_counter()
+    with concurrent.futures.ProcessPoolExecutor(max_workers=_positive_int(args.workers, "workers")) as ex:
+        expert_sets = None
+        if args.experts_only or any(m in METHODS for m in args.methods):
+            expert_sets = ensure_experts(args.settings, regenerate=args.regenerate_experts, executor=ex)
+        if args.experts_only:
+            print(format_experts(expert_sets))
+            print(f"done in {time.perf_counter() - start:.0f}s")
+            return 0
+        try:
+            summary = run_experiment(args.settings, args.methods, seeds, episodes, executor=ex,
+                                     results_dir=results_dir, figures_dir=figures_dir,
+                                     expert_sets=expert_sets)
+        except RuntimeError as err:
+            print(err, file=sys.stderr)
+            return 1
+    print(format_verdict(summary))
+    print(f"done in {time.perf_counter() - start:.0f}s; summary: {results_dir / 'summary.json'}; "
+          f"figures: {figures_dir}")
+    return 0
+
+
+def format_experts(expert_sets):
+    """The table of the experts (Table 1 with what was measured) as plain text."""
+    lines = [f"{'setting':16s} {'parameters':34s} {'eval return':>11s} {'demo return':>11s} "
+             f"{'demo length':>11s} {'train s':>8s}"]
+    for setting, expert_set in expert_sets.items():
+        for m in expert_set.meta:
+            lines.append(f"{setting:16s} {str(m['params']):34s} {m['eval_return_mean']:11.1f} "
+                         f"{m['demo_return']:11.1f} {m['demo_length']:11d} {m['seconds']:8.1f}")
+    return "\n".join(lines)
+
+
+def format_verdict(summary):
+    """The verdict table (paper claim vs this run) as plain text."""
+    lines = [f"{'setting':17s} {'run':12s} {'final mean':>10s} {'std':>7s} {'norm.':>6s} "
+             f"{'whole-run mean':>14s} {'std':>7s}"]
+    for setting, entry in summary["settings"].items():
+        for m, s in entry["methods"].items():
+            norm = s.get("normalised_score")
+            lines.append(f"{setting:17s} {m:12s} {s['final_mean']:10.1f} {s['final_std']:7.1f} "
+                         f"{'' if norm is None else f'{norm:6.2f}':>6s} "
+                         f"{s['whole_run_mean']:14.1f} {s['whole_run_std']:7.1f}")
+        for key, label in (("smmotil_minus_scotil", "final"),
+                           ("smmotil_minus_scotil_whole_run", "whole run")):
+            t = entry.get(key)
+            if t:
+                lines.append(f"{setting:17s} SMMOTIL−SCOTIL, {label}: {t['difference']:+.1f} "
+                             f"[{t['ci_low']:+.1f}, {t['ci_high']:+.1f}] -> {t['verdict']}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -15,8 +15,11 @@ SciPy's linprog, nbclient, torch) skip with the reason when it is not installed;
 .ci/run installs all of them, so nothing is skipped in CI.
 """
 
+import concurrent.futures
 import itertools
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -1193,3 +1196,233 @@ _BAD = [
 def test_bad_input_raises_error_naming_argument_expected_and_given(call, exc, match):
     with pytest.raises(exc, match=match):
         call()
+
+
+# =========================================================================================
+# 4. smmotil.py, the experiment runner
+# =========================================================================================
+def _random_expert_set(setting, steps=40, seed=0):
+    """Short random-policy demonstrations of the five experts: fast stand-ins for tests."""
+    rng = np.random.default_rng(seed)
+    env_name, _ = smmotil.SETTINGS[setting]
+    states, meta = [], []
+    for params in smmotil.expert_params(setting):
+        env = envs.make(env_name, max_steps=steps, **params)
+        env.reset(seed=int(rng.integers(1000)))
+        traj, done = [], False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(int(rng.integers(env.n_actions)))
+            traj.append(obs)
+            done = terminated or truncated
+        states.append(np.array(traj))
+        meta.append({"params": params})
+    return smmotil.ExpertSet(setting, tuple(states), tuple(meta))
+
+
+class _CountingExecutor(concurrent.futures.ThreadPoolExecutor):
+    """Any Executor works; this one also counts what it is asked to compute."""
+
+    def __init__(self):
+        super().__init__(max_workers=2)
+        self.submitted = []
+
+    def submit(self, fn, *args, **kwargs):
+        self.submitted.append(args[0][:3])
+        return super().submit(fn, *args, **kwargs)
+
+
+_TINY = smmotil.ExperimentConfig(episodes=3, final_window=2, bootstrap_samples=200)
+
+
+def _tiny_run(tmp_path, executor, expert_sets, methods=("scotil", "smmotil", "random")):
+    return smmotil.run_experiment(["pendulum-length"], methods, seeds=2, executor=executor,
+                                  results_dir=tmp_path, config=_TINY, expert_sets=expert_sets,
+                                  progress=lambda line: None)
+
+
+def test_tiny_experiment_writes_every_run_summary_and_figures(tmp_path):
+    sets = {"pendulum-length": _random_expert_set("pendulum-length")}
+    with _CountingExecutor() as ex:
+        summary = _tiny_run(tmp_path, ex, sets)
+    assert len(ex.submitted) == 6
+    assert sorted(p.name for p in tmp_path.glob("*__seed*.npz")) == sorted(
+        [f"pendulum-length__{m}__seed{s:03d}.npz" for m in ("scotil", "smmotil") for s in (0, 1)]
+        + [f"Pendulum__random__seed{s:03d}.npz" for s in (0, 1)])
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["settings"]["pendulum-length"]["methods"].keys() == {"scotil", "smmotil", "random"}
+    assert (tmp_path / "figure3.png").stat().st_size > 1000
+    assert (tmp_path / "figure3_pendulum-length.png").stat().st_size > 1000
+    curve = summary["settings"]["pendulum-length"]["methods"]["smmotil"]["curve_mean"]
+    assert len(curve) == _TINY.episodes and np.all(np.isfinite(curve))
+    entry = summary["settings"]["pendulum-length"]
+    for key in ("smmotil_minus_scotil", "smmotil_minus_scotil_whole_run"):
+        assert entry[key]["ci_low"] <= entry[key]["difference"] <= entry[key]["ci_high"]
+    scotil = entry["methods"]["scotil"]
+    saved = [np.load(tmp_path / f"pendulum-length__scotil__seed{s:03d}.npz")["return"] for s in (0, 1)]
+    assert np.isclose(scotil["whole_run_mean"], np.mean([np.mean(r) for r in saved]), rtol=1e-12)
+
+
+def test_resume_recomputes_only_missing_or_corrupt_runs(tmp_path):
+    sets = {"pendulum-length": _random_expert_set("pendulum-length")}
+    with _CountingExecutor() as ex:
+        first = _tiny_run(tmp_path, ex, sets)
+    with _CountingExecutor() as ex:
+        again = _tiny_run(tmp_path, ex, sets)
+    assert ex.submitted == []
+    assert again["settings"] == first["settings"]
+    (tmp_path / "pendulum-length__smmotil__seed001.npz").unlink()
+    (tmp_path / "pendulum-length__scotil__seed000.npz").write_bytes(b"not an npz file")
+    with _CountingExecutor() as ex:
+        resumed = _tiny_run(tmp_path, ex, sets)
+    assert sorted(ex.submitted) == [("pendulum-length", "scotil", 0), ("pendulum-length", "smmotil", 1)]
+    assert resumed["settings"] == first["settings"]
+
+
+def test_saved_run_with_other_config_is_recomputed(tmp_path):
+    sets = {"pendulum-length": _random_expert_set("pendulum-length")}
+    with _CountingExecutor() as ex:
+        _tiny_run(tmp_path, ex, sets, methods=("scotil",))
+    other = smmotil.dataclasses.replace(_TINY, reward_beta=2.0)
+    with _CountingExecutor() as ex:
+        smmotil.run_experiment(["pendulum-length"], ["scotil"], seeds=2, executor=ex,
+                               results_dir=tmp_path, config=other, expert_sets=sets,
+                               progress=lambda line: None)
+    assert len(ex.submitted) == 2
+
+
+def test_changing_only_other_runs_inputs_recomputes_nothing(tmp_path):
+    sets = {"pendulum-length": _random_expert_set("pendulum-length")}
+    with _CountingExecutor() as ex:
+        _tiny_run(tmp_path, ex, sets, methods=("scotil", "random"))
+    # the constant reward is an input of the constant control only; windows feed the summary
+    other = smmotil.dataclasses.replace(_TINY, constant_reward=0.9, final_window=1)
+    with _CountingExecutor() as ex:
+        smmotil.run_experiment(["pendulum-length"], ["scotil", "random"], seeds=2, executor=ex,
+                               results_dir=tmp_path, config=other, expert_sets=sets,
+                               progress=lambda line: None)
+    assert ex.submitted == []
+
+
+def test_same_seed_gives_the_same_curve_bit_for_bit():
+    sets = _random_expert_set("cartpole-length")
+    a = smmotil.run_single("cartpole-length", "smmotil", 3, _TINY, sets)
+    b = smmotil.run_single("cartpole-length", "smmotil", 3, _TINY, sets)
+    assert np.array_equal(a["return"], b["return"])
+    assert np.array_equal(a["imitation_return"], b["imitation_return"])
+
+
+@pytest.mark.parametrize("method", smmotil.METHODS)
+def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method):
+    sets = _random_expert_set("pendulum-length")
+    config = smmotil.dataclasses.replace(_TINY, episodes=2)
+    history, agent = smmotil.imitate(method, "pendulum-length", 0, config, sets)
+    stored = agent.buffer.stored()["reward"]
+    assert len(stored) == int(history["length"].sum()) == 400
+    # Pendulum's true reward is <= 0 on every step; the imitation rewards are in (0, alpha]
+    assert np.all(history["return"] < 0)
+    assert np.all((stored > 0) & (stored <= config.reward_alpha))
+    assert np.isclose(stored.sum(), history["imitation_return"].sum(), rtol=1e-12)
+
+
+def test_a_crashing_run_is_reported_and_does_not_lose_the_others(tmp_path):
+    bad = _random_expert_set("pendulum-length")
+    bad = smmotil.ExpertSet(bad.setting, (bad.states[0][:, :2],) + bad.states[1:], bad.meta)
+    with pytest.raises(RuntimeError, match=r"pendulum-length', 'scotil', 0"):
+        _tiny_run(tmp_path, _CountingExecutor(), {"pendulum-length": bad},
+                  methods=("scotil", "random"))
+    assert len(list(tmp_path.glob("Pendulum__random__seed*.npz"))) == 2
+
+
+def test_cached_expert_demonstrations_load_and_match_table_1():
+    for setting in smmotil.SETTINGS:
+        if not smmotil.expert_file(setting).exists():
+            pytest.skip(f"no cached demonstrations for {setting} in data/")
+        expert_set = smmotil.load_experts(setting)
+        assert [m["params"] for m in expert_set.meta] == list(smmotil.expert_params(setting))
+        for s, m in zip(expert_set.states, expert_set.meta):
+            assert len(s) == m["demo_length"]
+
+
+def test_demonstration_file_with_wrong_dimension_is_rejected(tmp_path):
+    sets = _random_expert_set("cartpole-mass")
+    smmotil.save_experts(sets, tmp_path)
+    assert smmotil.load_experts("cartpole-mass", tmp_path).digest() == sets.digest()
+    broken = smmotil.ExpertSet(sets.setting, (sets.states[0][:, :3],) + sets.states[1:], sets.meta)
+    smmotil.save_experts(broken, tmp_path)
+    with pytest.raises(ValueError, match=r"states_0 must have shape \(T >= 1, 4\)"):
+        smmotil.load_experts("cartpole-mass", tmp_path)
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    ({"settings": ["pendulum-size"]}, ValueError, "setting must be one of"),
+    ({"methods": ["gail"]}, ValueError, "method must be one of"),
+    ({"seeds": 0}, ValueError, "seeds must be >= 1, got 0"),
+    ({"seeds": [1, -2]}, ValueError, "seeds must be >= 0, got -2"),
+    ({"episodes": 2.5}, TypeError, "episodes must be an integer, got float 2.5"),
+])
+def test_run_experiment_rejects_bad_arguments(tmp_path, kwargs, error, match):
+    args = {"settings": ["pendulum-length"], "methods": ["random"], "seeds": 1,
+            "results_dir": tmp_path, "config": _TINY, "progress": lambda line: None, **kwargs}
+    with pytest.raises(error, match=match):
+        smmotil.run_experiment(**args)
+
+
+def test_run_experiment_rejects_unwritable_results_dir(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(ValueError, match="cannot be written"):
+        smmotil.run_experiment(["pendulum-length"], ["random"], 1, results_dir=blocker / "sub",
+                               config=_TINY, progress=lambda line: None)
+
+
+def test_moving_average_is_the_trailing_mean():
+    x = np.array([1.0, 3.0, 5.0, 7.0])
+    assert np.allclose(smmotil.moving_average(x, 2), [1.0, 2.0, 4.0, 6.0])
+
+
+def test_bootstrap_interval_covers_a_known_difference():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(1.0, 0.1, 50), rng.normal(0.0, 0.1, 50)
+    out = smmotil.bootstrap_difference(a, b, 2000, 0.95, np.random.default_rng(1))
+    assert out["ci_low"] < out["difference"] < out["ci_high"]
+    assert 0.9 < out["ci_low"] and out["ci_high"] < 1.1
+    assert out["welch_t"] > 30 and 90 < out["welch_df"] < 99
+
+
+# =========================================================================================
+# 5. benchmarks.py and experiments.ipynb
+# =========================================================================================
+_REPO = Path(__file__).resolve().parent
+
+
+def test_benchmark_table_has_a_finite_positive_ratio_for_every_measured_peer():
+    import benchmarks
+
+    rows = benchmarks.run(tiny=True)
+    items = [r["item"] for r in rows]
+    assert len(items) == len(set(items)) >= 10
+    for r in rows:
+        assert set(r) == {"item", "ours_us", "peer_us", "ratio", "target", "meets", "note"}
+        assert math.isfinite(r["ours_us"]) and r["ours_us"] > 0
+        if r["peer_us"] is None:
+            assert r["ratio"] is None and r["note"].startswith("skipped")
+        else:
+            assert math.isfinite(r["ratio"]) and r["ratio"] > 0
+            assert math.isclose(r["ratio"], r["peer_us"] / r["ours_us"], rel_tol=1e-12)
+    assert len(benchmarks.format_table(rows).splitlines()) == len(rows) + 1
+
+
+def test_notebook_runs_in_quick_mode_without_a_cell_error():
+    nbformat = pytest.importorskip("nbformat", reason="nbformat runs the notebook in the tests")
+    nbclient = pytest.importorskip("nbclient", reason="nbclient runs the notebook in the tests")
+    pytest.importorskip("ipykernel", reason="the notebook needs a real Jupyter kernel")
+    nb = nbformat.read(_REPO / "experiments.ipynb", as_version=4)
+    switch = next(c for c in nb.cells if c.cell_type == "code")
+    assert "QUICK = False" in switch.source
+    switch.source = switch.source.replace("QUICK = False", "QUICK = True", 1)
+    client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
+                                     resources={"metadata": {"path": str(_REPO)}})
+    client.execute()  # raises CellExecutionError naming the cell on any error
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"]
+    assert sum("image/png" in o.get("data", {}) for o in outputs) >= 8
