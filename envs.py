@@ -217,6 +217,23 @@ class _EpisodeMixin:
             f"step(action={action!r}) called after the episode ended ({self._ended_how} "
             f"at step {self._elapsed}); call reset() or assign env.state to start a new one")
 
+    def reset(self, seed=None):
+        """Draw a start state uniformly in ``[-RESET_HIGH, RESET_HIGH]``; return ``(obs, {})``.
+
+        One draw of ``Generator.uniform`` with per-component bounds, as Gymnasium's reset
+        makes it, so the same seed gives Gymnasium's start state.
+
+        Parameters
+        ----------
+        seed : int >= 0, np.random.SeedSequence or None
+            Re-seeds the env's Generator (``np.random.default_rng(seed)``); None continues
+            the current Generator (fresh OS entropy on the very first reset).
+        """
+        self._seed_rng(seed)
+        state = tuple(self._rng.uniform(low=-self.RESET_HIGH, high=self.RESET_HIGH).tolist())
+        self._start_episode(state)
+        return self._observe(state), {}
+
     @property
     def state(self):
         """Physical state as a tuple of floats named by ``STATE_NAMES`` (None before the
@@ -339,6 +356,8 @@ class Pendulum(_EpisodeMixin):
     """Length of the observation vector."""
     STATE_NAMES = ("theta", "theta_dot")
     """Names of the components of ``state``."""
+    RESET_HIGH = PENDULUM_RESET_HIGH
+    """Start state: θ ~ U(−π, π) rad, θ̇ ~ U(−1, 1) rad/s."""
 
     def __init__(self, length=1.0, mass=1.0, gravity=10.0,
                  torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=200, version="v1"):
@@ -397,20 +416,10 @@ class Pendulum(_EpisodeMixin):
         """3/(m l²) (1/(kg m²)): θ̈ per N m of torque, from the current parameters."""
         return 3.0 / (self._mass * (self._length * self._length))
 
-    def reset(self, seed=None):
-        """Draw a start state; return ``(obs, {})``.
-
-        Parameters
-        ----------
-        seed : int >= 0, np.random.SeedSequence or None
-            Re-seeds the env's Generator (``np.random.default_rng(seed)``); None continues
-            the current Generator (fresh OS entropy on the very first reset).
-        """
-        self._seed_rng(seed)
-        theta, theta_dot = self._rng.uniform(low=-PENDULUM_RESET_HIGH,
-                                             high=PENDULUM_RESET_HIGH).tolist()
-        self._start_episode((theta, theta_dot))
-        return np.array((math.cos(theta), math.sin(theta), theta_dot)), {}
+    @staticmethod
+    def _observe(state):
+        theta, theta_dot = state
+        return np.array((math.cos(theta), math.sin(theta), theta_dot))
 
     def step(self, action):
         """Apply torque ``torques[action]`` (saturated at ±2 N m) for dt = 0.05 s.
@@ -563,6 +572,8 @@ class CartPole(_EpisodeMixin):
     """Length of the observation vector."""
     STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")
     """Names of the components of ``state``."""
+    RESET_HIGH = np.full(4, CARTPOLE_RESET_HIGH)
+    """Start state: each component ~ U(−0.05, 0.05)."""
     n_actions = 2
     """Number of discrete actions (push left, push right)."""
 
@@ -595,20 +606,9 @@ class CartPole(_EpisodeMixin):
         """m_p l (kg m), from the current parameters."""
         return self._masspole * self._length
 
-    def reset(self, seed=None):
-        """Draw a start state; return ``(obs, {})``.
-
-        Parameters
-        ----------
-        seed : int >= 0, np.random.SeedSequence or None
-            Re-seeds the env's Generator (``np.random.default_rng(seed)``); None continues
-            the current Generator (fresh OS entropy on the very first reset).
-        """
-        self._seed_rng(seed)
-        state = self._rng.uniform(low=-CARTPOLE_RESET_HIGH, high=CARTPOLE_RESET_HIGH,
-                                  size=(4,))
-        self._start_episode(tuple(state.tolist()))
-        return state, {}
+    @staticmethod
+    def _observe(state):
+        return np.array(state)
 
     def step(self, action):
         """Push the cart with F = ±10 N for tau = 0.02 s.
