@@ -1991,6 +1991,14 @@ def main(argv=None):
                         help="stop after loading (or, with --regenerate-experts, retraining) "
                         "the experts; prints their table")
     args = parser.parse_args(argv)
+    try:
+        return _run_cli(args)
+    except (ValueError, TypeError) as err:  # bad option values: a usage error, not a traceback
+        parser.error(str(err))
+
+
+def _run_cli(args):
+    """The body of `main` once the options are parsed."""
     seeds = args.seeds if args.seeds is not None else (QUICK["seeds"] if args.quick else 10)
     episodes = args.episodes if args.episodes is not None else (
         QUICK["episodes"] if args.quick else ExperimentConfig.episodes)

@@ -1375,6 +1375,13 @@ def test_run_experiment_rejects_unwritable_results_dir(tmp_path):
                                config=_TINY, progress=lambda line: None)
 
 
+def test_cli_rejects_bad_option_values_as_usage_errors(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        smmotil.main(["--seeds", "0", "--methods", "random"])
+    assert exit_info.value.code == 2
+    assert "seeds must be >= 1, got 0" in capsys.readouterr().err
+
+
 def test_moving_average_is_the_trailing_mean():
     x = np.array([1.0, 3.0, 5.0, 7.0])
     assert np.allclose(smmotil.moving_average(x, 2), [1.0, 2.0, 4.0, 6.0])
