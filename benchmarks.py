@@ -98,10 +98,11 @@ def paired_median_us(ours, peer, repeats, number, per_call=1):
 
 
 def _row(item, ours_us, peer_us, target, meets, note=""):
-    ratio = None if peer_us is None else peer_us / ours_us
-    return {"item": item, "ours_us": ours_us, "peer_us": peer_us, "ratio": ratio,
-            "target": target, "meets": meets if peer_us is not None or "ratio" not in target else None,
-            "note": note}
+    """One table row; `meets` is None (skipped) when the target needs a peer that is absent."""
+    skipped = peer_us is None and "ratio" in target
+    return {"item": item, "ours_us": ours_us, "peer_us": peer_us,
+            "ratio": None if peer_us is None else peer_us / ours_us, "target": target,
+            "meets": None if skipped else meets, "note": note}
 
 
 # ---------------------------------------------------------------------------------------

@@ -45,6 +45,7 @@ References (numbered as in the README; [7]-[14] are cited in dqn_numpy.py and en
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -1508,12 +1509,13 @@ def imitation_reward_fn(method, expert_set, config, rng):
     return reward_fn
 
 
-def _run_seeds(seed, method):
-    """Generators of one run: the DQN seed and the reward's own stream.
+def _run_rng(seed, method):
+    """The Generator of one run's own randomness: directions, SCOTIL's subsample, and the
+    random policy's actions.
 
-    The DQN seed is `seed` itself for every method, so that seed s of SCOTIL, SMMOTIL and
-    the controls share network initialisation and exploration (common random numbers);
-    the reward stream is spawned from (seed, method) and never touches the learner's.
+    Spawned from (seed, method) and never shared with the learner, whose streams come from
+    `seed` alone (dqn_numpy.train): seed s of SCOTIL, SMMOTIL and the controls shares the
+    network initialisation and exploration (common random numbers).
     """
     return np.random.default_rng(np.random.SeedSequence([seed, RUN_KINDS.index(method)]))
 
@@ -1548,7 +1550,7 @@ def imitate(method, setting, seed, config=None, expert_set=None):
     expert_set = load_experts(setting) if expert_set is None else expert_set
     env_name, _ = SETTINGS[setting]
     env = _make_env(env_name, envs.PAPER_EXPERTS[env_name]["agent"], config.pendulum_version)
-    reward_fn = imitation_reward_fn(method, expert_set, config, _run_seeds(seed, method))
+    reward_fn = imitation_reward_fn(method, expert_set, config, _run_rng(seed, method))
     dqn_config = config.dqn_config(seed, keep_best=False, eval_every=0)
     return dqn_numpy.train(env, dqn_config, config.episodes, reward_fn=reward_fn)
 
@@ -1575,7 +1577,7 @@ def control(kind, env_name, seed, config=None):
         raise ValueError(f"env_name must be one of {sorted(envs.PAPER_EXPERTS)}, got {env_name!r}")
     env = _make_env(env_name, envs.PAPER_EXPERTS[env_name]["agent"], config.pendulum_version)
     if kind == "random":
-        rng = _run_seeds(seed, kind)
+        rng = _run_rng(seed, kind)
         episodes = [rollout(env, lambda obs: int(rng.integers(env.n_actions)),
                             int(rng.integers(2**31))) for _ in range(config.episodes)]
         returns = np.array([total for _, total in episodes])
@@ -1685,21 +1687,8 @@ def _task(args):
 def _executor_or_default(executor):
     """The caller's executor (left open), or a process pool over the cores (closed after)."""
     if executor is not None:
-        return _Borrowed(executor)
+        return contextlib.nullcontext(executor)
     return concurrent.futures.ProcessPoolExecutor(max_workers=os.cpu_count())
-
-
-class _Borrowed:
-    """Context manager that uses an executor without shutting it down."""
-
-    def __init__(self, executor):
-        self.executor = executor
-
-    def __enter__(self):
-        return self.executor
-
-    def __exit__(self, *exc):
-        return False
 
 
 def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episodes=None,
@@ -1766,6 +1755,10 @@ def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episod
             raise ValueError(f"results_dir/figures_dir {folder} cannot be written: {err}") from None
     if expert_sets is None and any(m in METHODS for m in methods):
         expert_sets = ensure_experts(settings, progress=progress)
+    missing = [s for s in settings if any(m in METHODS for m in methods) and s not in expert_sets]
+    if missing:
+        raise ValueError(f"expert_sets has no demonstrations for {missing}; "
+                         f"it has {sorted(expert_sets)}")
 
     # the runs: imitation methods per setting, controls once per environment
     runs = []
@@ -1807,8 +1800,8 @@ def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episod
 
     summary = summarize(results, settings, methods, seeds, config)
     summary["failures"] = [list(f) for f in failures]
-    summary["computed_runs"] = len(todo)
-    summary["seconds"] = time.perf_counter() - start
+    summary["computed_runs"] = len(todo)             # runs computed by this call, and
+    summary["seconds"] = time.perf_counter() - start  # its wall time (resumed runs excluded)
     for folder in {results_dir, figures_dir}:
         (folder / "summary.json").write_text(json.dumps(summary, indent=1))
     plot_figure3(summary, figures_dir)
