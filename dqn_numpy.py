@@ -649,17 +649,28 @@ def _episode_seed(rng):
     return int(rng.integers(2**31 - 1))
 
 
-def _run_greedy(agent, env, seed, max_steps):
-    """One greedy episode -> (true return, next observations (n, d))."""
+def rollout(env, policy, seed, max_steps=None):
+    """One episode of `policy` (a callable obs -> action) from ``env.reset(seed=seed)``.
+
+    Returns
+    -------
+    next_observations : ndarray (n, obs_dim), float64
+        s_1..s_n, the observation after every step: the states a ``reward_fn`` sees, and
+        the state trajectory of an expert demonstration (smmotil).
+    total : float
+        The true environment return.
+
+    The episode stops at termination, truncation or after `max_steps` steps (None: no cap).
+    """
     obs, _ = env.reset(seed=seed)
     total, nxt = 0.0, []
-    for _ in range(max_steps):
-        obs, r, term, trunc, _ = env.step(agent.greedy_action(obs))
+    while max_steps is None or len(nxt) < max_steps:
+        obs, r, term, trunc, _ = env.step(policy(obs))
         total += float(r)
         nxt.append(np.array(obs, dtype=float))
         if term or trunc:
             break
-    return total, np.array(nxt)
+    return np.array(nxt), total
 
 
 def evaluate(agent, env, episodes, seed):
@@ -681,7 +692,7 @@ def evaluate(agent, env, episodes, seed):
     _check_int("episodes", episodes, low=1)
     _check_int("seed", seed, low=0)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
-    return np.array([_run_greedy(agent, env, _episode_seed(rng), agent.config.max_steps)[0]
+    return np.array([rollout(env, agent.greedy_action, _episode_seed(rng), agent.config.max_steps)[1]
                      for _ in range(episodes)])
 
 
@@ -816,7 +827,7 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
         if config.eval_every and ((ep + 1) % config.eval_every == 0 or ep == episodes - 1):
             rets, score = [], []
             for seed in eval_seeds:
-                g, nxt = _run_greedy(agent, eval_env, seed, T)
+                nxt, g = rollout(eval_env, agent.greedy_action, seed, T)
                 rets.append(g)
                 if reward_fn is not None:
                     score.append(_check_rewards(reward_fn(nxt), len(nxt)).sum())

@@ -95,7 +95,6 @@ __all__ = [
     "ExperimentConfig",
     "ExpertSet",
     "expert_params",
-    "rollout",
     "train_expert",
     "ensure_experts",
     "load_experts",
@@ -1284,24 +1283,6 @@ def expert_params(setting):
 # ---------------------------------------------------------------------------
 # Experts (paper Sec. 4: "we gather diverse optimal expert demonstrations ... using a DQN")
 # ---------------------------------------------------------------------------
-def rollout(env, policy, seed):
-    """One episode of `policy` (a callable obs -> action) in `env` from ``reset(seed)``.
-
-    Returns the state trajectory, the observation after every step s_1..s_T (shape
-    (T, obs_dim)), and the true return.  These are the states the imitation reward of an
-    agent is computed on (dqn_numpy.train passes the next observations to `reward_fn`),
-    so agent and expert measures are built alike.
-    """
-    obs, _ = env.reset(seed=seed)
-    states, total = [], 0.0
-    while True:
-        obs, reward, terminated, truncated, _ = env.step(policy(obs))
-        states.append(obs)
-        total += reward
-        if terminated or truncated:
-            return np.asarray(states, dtype=np.float64), total
-
-
 def train_expert(env_name, params, config=None):
     """Train one expert DQN on its own dynamics and true reward; record its demonstration.
 
@@ -1326,14 +1307,15 @@ def train_expert(env_name, params, config=None):
     best = None
     for seed in config.seeds:
         # each seed keeps its best greedy checkpoint; across seeds the best evaluation wins
-        _, agent = dqn_numpy.train(env, ExperimentConfig().dqn_config(seed), config.episodes,
+        _, agent = dqn_numpy.train(env, dqn_numpy.DQNConfig(seed=seed), config.episodes,
                                    eval_env=eval_env)
         returns = dqn_numpy.evaluate(agent, eval_env, config.eval_episodes,
                                      seed=config.demo_seed + 1)
         if best is None or returns.mean() > best[2].mean():
             best = (seed, agent, returns)
     seed, agent, returns = best
-    states, demo_return = rollout(eval_env, agent.greedy_action, config.demo_seed)
+    # the demonstration: the next observations s_1..s_T, the states an agent's reward sees
+    states, demo_return = dqn_numpy.rollout(eval_env, agent.greedy_action, config.demo_seed)
     meta = {
         "env": env_name, "params": dict(params), "train_seed": seed,
         "seeds_tried": list(config.seeds),
@@ -1578,8 +1560,8 @@ def control(kind, env_name, seed, config=None):
     env = _make_env(env_name, envs.PAPER_EXPERTS[env_name]["agent"], config.pendulum_version)
     if kind == "random":
         rng = _run_rng(seed, kind)
-        episodes = [rollout(env, lambda obs: int(rng.integers(env.n_actions)),
-                            int(rng.integers(2**31))) for _ in range(config.episodes)]
+        episodes = [dqn_numpy.rollout(env, lambda obs: int(rng.integers(env.n_actions)),
+                                      int(rng.integers(2**31))) for _ in range(config.episodes)]
         returns = np.array([total for _, total in episodes])
         lengths = np.array([len(states) for states, _ in episodes], dtype=np.int64)
         return {"return": returns, "length": lengths}

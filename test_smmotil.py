@@ -1208,13 +1208,8 @@ def _random_expert_set(setting, steps=40, seed=0):
     states, meta = [], []
     for params in smmotil.expert_params(setting):
         env = envs.make(env_name, max_steps=steps, **params)
-        env.reset(seed=int(rng.integers(1000)))
-        traj, done = [], False
-        while not done:
-            obs, _, terminated, truncated, _ = env.step(int(rng.integers(env.n_actions)))
-            traj.append(obs)
-            done = terminated or truncated
-        states.append(np.array(traj))
+        states.append(dq.rollout(env, lambda obs: int(rng.integers(env.n_actions)),
+                                 int(rng.integers(1000)))[0])
         meta.append({"params": params})
     return smmotil.ExpertSet(setting, tuple(states), tuple(meta))
 
