@@ -1,707 +1,443 @@
 """Pendulum and CartPole with pole length and mass as honest parameters, matching Gymnasium.
 
 The paper [1] trains experts and agents on Pendulum and CartPole whose length and mass vary.
-Both environments are written out here in plain Python (``math`` on floats, one NumPy
-array per step for the observation) so every equation is visible; Gymnasium [13] (the
-successor of OpenAI Gym [12]) is only a test oracle and is never imported here.
+Both are written out in plain Python (``math`` on floats, one NumPy array per step) so every
+equation is visible; Gymnasium [13] (successor of OpenAI Gym [12]) is only a test oracle.
 
 Paper map
-    Sec. 4, "Pendulum-v0"         -> ``Pendulum(version="v0")`` (default "v1": Gymnasium's)
-    Sec. 4, "CartPole-v0"         -> ``CartPole`` (physics of [14]; v0 = 200-step limit)
-    Table 1, agent and experts    -> ``PAPER_EXPERTS``, ``expert_params``
-    App. Table 2, max steps 200   -> ``max_steps=200`` (both constructors)
+    Sec. 4, "Pendulum-v0"        -> ``Pendulum(version="v0")`` (default "v1": Gymnasium's)
+    Sec. 4, "CartPole-v0"        -> ``CartPole`` (physics of [14]; v0 = 200-step limit)
+    Table 1, agent and experts   -> ``PAPER_EXPERTS``, ``expert_params``
+    App. Table 2, max steps 200  -> ``max_steps=200`` (both constructors)
 
 Notation: θ angle from upright (rad), θ̇ its rate (rad/s), u torque (N m), F force (N), x cart
 position (m), l length (m; CartPole: HALF the pole), m, m_c, m_p masses (kg), g (m/s²).
 
-API as Gymnasium's: ``reset(seed=None) -> (obs, info)``, ``step(action) -> (obs, reward,
-terminated, truncated, info)``, obs float64.
+Use as Gymnasium: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then
+``obs, reward, terminated, truncated, info = env.step(env.action_space.sample())``.
 Test: ``python -m pytest -q --doctest-modules test_smmotil.py envs.py``.
 
-References (numbered as in the README)
-    [1] I. Sebag, S. Cohen, M. P. Deisenroth, "On Combining Expert Demonstrations in
-        Imitation Learning via Optimal Transport" (shared/paper/combining_experts_ot.tex).
-    [12] G. Brockman et al., "OpenAI Gym", arXiv:1606.01540, 2016.
-    [13] M. Towers et al., "Gymnasium: A Standard Interface for Reinforcement Learning
-        Environments", arXiv:2407.17032, 2024.
-    [14] A. G. Barto, R. S. Sutton, C. W. Anderson, "Neuronlike adaptive elements that can
-        solve difficult learning control problems", IEEE Trans. SMC 13(5):834-846, 1983.
+References (numbered as in the README): [1] Sebag, Cohen, Deisenroth, On combining expert
+demonstrations in imitation learning via optimal transport, arXiv:2307.10810. [12] Brockman
+et al., OpenAI Gym, arXiv:1606.01540. [13] Towers et al., Gymnasium, arXiv:2407.17032.
+[14] Barto, Sutton, Anderson, IEEE Trans. SMC 13(5):834-846, 1983.
 """
 
 import math
 import numbers
+import operator
 from types import MappingProxyType
 
 import numpy as np
 
-__all__ = ["Pendulum", "CartPole", "make", "PAPER_EXPERTS", "expert_params"]
-
-# ----------------------------------------------------------------------------------------
-# Constants of the two tasks (values of Gymnasium 1.4 [13] and gym <= 0.20 [12]).
-# ----------------------------------------------------------------------------------------
-
-PENDULUM_DT = 0.05
-"""Pendulum integration step (s)."""
-PENDULUM_MAX_SPEED = 8.0
-"""Pendulum angular-speed clip |θ̇| <= 8 (rad/s)."""
-PENDULUM_MAX_TORQUE = 2.0
-"""Pendulum actuator limit |u| <= 2 (N m); larger requested torques are saturated."""
-PENDULUM_SPEED_COST = 0.1
-"""Weight of θ̇² in the Pendulum cost."""
-PENDULUM_TORQUE_COST = 0.001
-"""Weight of u² in the Pendulum cost."""
-PENDULUM_RESET_HIGH = np.array([math.pi, 1.0])
-"""Pendulum reset box: (θ, θ̇) ~ U(-high, high), one draw of shape (2,) as in Gymnasium."""
-
-CARTPOLE_TAU = 0.02
-"""CartPole integration step (s)."""
-CARTPOLE_FORCE_MAG = 10.0
-"""Magnitude of the push on the cart (N); action 0 pushes towards -x, action 1 towards +x."""
-CARTPOLE_X_THRESHOLD = 2.4
-"""CartPole terminates when |x| > 2.4 (m), strictly."""
-CARTPOLE_THETA_THRESHOLD = 12 * 2 * math.pi / 360
-"""CartPole terminates when |θ| > 12° = 0.20943951023931953 rad, strictly."""
-CARTPOLE_RESET_HIGH = 0.05
-"""CartPole reset: each of (x, ẋ, θ, θ̇) ~ U(-0.05, 0.05), one draw of shape (4,)."""
-CARTPOLE_REWARD = 1.0
-"""CartPole reward on every step, the terminating one included."""
-
 PENDULUM_VERSIONS = ("v0", "v1")
-"""Supported Pendulum integrator orders (see ``Pendulum``)."""
+"""Pendulum integrator orders: "v0" of gym <= 0.20 [12] (the paper's), "v1" of Gymnasium [13]."""
 
-# Table 1 of the paper [1]. Each experiment varies ONE key of the agent dict; an expert's
-# constructor kwargs are the agent dict with that key replaced (see ``expert_params``).
 PAPER_EXPERTS = MappingProxyType({
     "Pendulum": MappingProxyType({
         "agent": MappingProxyType({"length": 1.0, "mass": 1.0}),
         "experts": MappingProxyType({"length": (0.3, 0.5, 1.2, 1.5, 1.7),
-                                     "mass": (0.1, 0.6, 1.2, 1.8, 2.0)}),
-    }),
+                                     "mass": (0.1, 0.6, 1.2, 1.8, 2.0)})}),
     "CartPole": MappingProxyType({
         "agent": MappingProxyType({"length": 0.5, "masscart": 1.0}),
         "experts": MappingProxyType({"length": (0.1, 0.3, 1.2, 1.5, 2.0),
-                                     "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}),
-    }),
+                                     "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)})}),
 })
-"""Paper Table 1: agent parameters and the five expert values of each varied parameter.
-
-CartPole ``length`` is the HALF pole length (Gymnasium's convention); Pendulum ``mass`` is
-the rod's mass, CartPole ``masscart`` the cart's (the paper's footnote to Sec. 4).
-"""
+"""Paper Table 1: agent parameters and five expert values per varied parameter (see
+``expert_params``); CartPole ``length`` is the HALF pole length, ``masscart`` the cart's."""
 
 
-# ----------------------------------------------------------------------------------------
-# Validation helpers (bad input -> error naming argument, expectation and value).
-# ----------------------------------------------------------------------------------------
-
+# ---- Input checks: an error names the argument, what was expected and what was given ----
 def _is_real(value):
     """True for int/float and NumPy real scalars, False for bools and everything else."""
-    return (isinstance(value, numbers.Real)
-            and not isinstance(value, (bool, np.bool_)))
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def _positive_finite(name, value, unit):
-    """Return ``float(value)`` after checking it is a finite number > 0, else raise."""
+    """Return ``float(value)`` after checking it is a finite number > 0."""
     if not _is_real(value):
         raise TypeError(f"{name} must be a finite positive number ({unit}), "
                         f"got {value!r} of type {type(value).__name__}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
+    if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a finite positive number ({unit}), got {value!r}")
-    return value
+    return float(value)
 
 
-def _positive_int(name, value):
-    """Return ``int(value)`` after checking it is an integer >= 1 (bools rejected)."""
+def _integer(name, value, low):
+    """Return ``int(value)`` after checking it is an integer >= ``low`` (bools rejected)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer >= 1, "
+        raise TypeError(f"{name} must be an integer >= {low}, "
                         f"got {value!r} of type {type(value).__name__}")
-    if value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     return int(value)
 
 
-def _checked_action(action, n_actions):
-    """Slow path of ``step``: return ``action`` as an int in ``range(n_actions)`` or raise.
-
-    NumPy integers (e.g. from ``argmax``) are accepted; bools and floats such as ``1.0``
-    are rejected rather than silently truncated.
-    """
-    if isinstance(action, (bool, np.bool_)) or not isinstance(action, numbers.Integral):
-        raise TypeError(f"action must be an integer in range({n_actions}), "
-                        f"got {action!r} of type {type(action).__name__}")
-    if not 0 <= action < n_actions:
-        raise ValueError(f"action must be an integer in range({n_actions}), got {action!r}")
-    return int(action)
-
-
-def _checked_state(value, names, owner):
-    """Return ``value`` as a tuple of finite floats of length ``len(names)`` or raise."""
-    what = f"{owner}.state must be a length-{len(names)} sequence of finite numbers {names}"
-    if isinstance(value, (str, bytes)):
-        raise TypeError(f"{what}, got {value!r}")
-    try:
-        items = tuple(np.asarray(value).tolist()) if isinstance(value, np.ndarray) \
-            else tuple(value)
-    except TypeError:
-        raise TypeError(f"{what}, got {value!r} of type {type(value).__name__}") from None
-    if len(items) != len(names):
+def _finite_floats(name, value, labels=None):
+    """``value`` as a tuple of finite floats, one per name in ``labels`` (else non-empty)."""
+    what = (f"{name} must be a {'non-empty' if labels is None else f'length-{len(labels)}'}"
+            f" sequence of finite numbers")
+    items = value.tolist() if isinstance(value, np.ndarray) else value
+    if isinstance(items, (str, bytes)) or not hasattr(items, "__len__"):
+        raise TypeError(f"{what}, got {value!r} of type {type(value).__name__}")
+    labels = labels or [f"{name}[{i}]" for i in range(len(items))]
+    if len(items) != len(labels) or not items:
         raise ValueError(f"{what}, got {len(items)} values: {value!r}")
-    out = []
-    for name, item in zip(names, items):
+    for label, item in zip(labels, items):
         if not _is_real(item):
-            raise TypeError(f"{what}, got {name}={item!r} of type {type(item).__name__}")
-        item = float(item)
+            raise TypeError(f"{what}, got {label}={item!r} of type {type(item).__name__}")
         if not math.isfinite(item):
-            raise ValueError(f"{what}, got {name}={item!r}")
-        out.append(item)
-    return tuple(out)
+            raise ValueError(f"{what}, got {label}={item!r}")
+    return tuple(float(item) for item in items)
 
 
-def _make_rng(seed):
-    """Return a fresh ``np.random.Generator`` for ``reset(seed=...)``.
+def _checked_action(action, n):
+    """``action`` as an int in ``range(n)``; bools and floats (``1.0``) are rejected."""
+    try:
+        index = operator.index(action)      # Python's integer test (np.bool_ fails it)
+    except TypeError:
+        index = None
+    if index is None or isinstance(action, bool):
+        raise TypeError(f"action must be an integer in range({n}), "
+                        f"got {action!r} of type {type(action).__name__}")
+    if not 0 <= index < n:
+        raise ValueError(f"action must be an integer in range({n}), got {action!r}")
+    return index
 
-    ``np.random.default_rng(seed)`` is ``Generator(PCG64(SeedSequence(seed)))``, exactly
-    what Gymnasium's ``Env.reset(seed=seed)`` builds, so reset states coincide.
+
+# ---- Spaces: numpy-only versions of Gymnasium's Discrete and Box ----
+class Discrete:
+    """The actions {0, 1, ..., n-1}, as Gymnasium's ``spaces.Discrete(n)``. ``sample`` draws
+    from the space's own Generator: OS entropy until ``seed(seed)``, then Gymnasium's samples
+    for that seed (``env.reset(seed=...)`` does not seed it, as in Gymnasium).
+
+    >>> space = Discrete(5)
+    >>> space.seed(0), [space.sample() for _ in range(6)], space.contains(5)
+    (0, [4, 3, 2, 1, 1, 0], False)
     """
-    if isinstance(seed, np.random.SeedSequence):
-        return np.random.default_rng(seed)
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
-        raise TypeError(f"seed must be None, an integer >= 0 or an np.random.SeedSequence, "
-                        f"got {seed!r} of type {type(seed).__name__}")
-    if seed < 0:
-        raise ValueError(f"seed must be None, an integer >= 0 or an np.random.SeedSequence, "
-                         f"got {seed!r}")
-    return np.random.default_rng(int(seed))
+
+    def __init__(self, n):
+        self.n, self.np_random = n, np.random.default_rng()
+
+    def seed(self, seed=None):
+        """Re-seed ``sample`` with ``np.random.default_rng(seed)``; return ``seed``."""
+        self.np_random = np.random.default_rng(None if seed is None else _integer("seed", seed, 0))
+        return seed
+
+    def sample(self):
+        """A uniformly drawn action in ``range(n)``, as a Python int."""
+        return int(self.np_random.integers(self.n))
+
+    def contains(self, x):
+        """True if ``step`` accepts ``x`` (a Python or NumPy integer in ``range(n)``)."""
+        try:
+            _checked_action(x, self.n)
+        except (TypeError, ValueError):
+            return False
+        return True
 
 
-def _read_only(cls_name, name):
-    """Property setter that refuses assignment, pointing at the constructor instead."""
-    def setter(self, value):
-        raise AttributeError(
-            f"{cls_name}.{name} is read-only (tried to assign {value!r}); construct a new "
-            f"environment, e.g. make({cls_name!r}, {name}={value!r}), so that every "
-            f"quantity derived from the parameters stays consistent")
-    return setter
+class Box:
+    """The box ``low <= x <= high`` of float64 vectors, as Gymnasium's ``spaces.Box`` (whose
+    classic-control observations are float32 with the same bounds); no ``sample``."""
+
+    def __init__(self, low, high):
+        self.low, self.high = np.array(low, dtype=float), np.array(high, dtype=float)
+        self.shape, self.dtype = self.high.shape, self.high.dtype
+
+    def contains(self, x):
+        """True if ``x`` has this shape and lies in the box."""
+        x = np.asarray(x)
+        return x.shape == self.shape and bool(np.all((self.low <= x) & (x <= self.high)))
 
 
-class _EpisodeMixin:
-    """Shared episode bookkeeping: seeding, step counter, end-of-episode guard."""
+# ---- Shared by both tasks: clip, read-only parameters, episode bookkeeping ----
+def _clip(x, low, high):
+    """``np.clip(x, low, high)`` for one Python float."""
+    return low if x < low else high if x > high else x
 
-    def _init_episode(self):
-        self._rng = None          # created on the first reset, as in Gymnasium
-        self._state = None        # tuple of floats once reset() or `state = ...` ran
-        self._elapsed = 0
-        self._done = True         # True until reset(): step() must not run before it
-        self._ended_how = None    # "terminated"/"truncated" after an end, for the message
 
-    def _seed_rng(self, seed):
-        if seed is not None:
-            self._rng = _make_rng(seed)
-        elif self._rng is None:
-            # Unseeded first reset: fresh OS entropy, as Gymnasium does. Pass a seed for
-            # reproducibility; later unseeded resets continue the same Generator.
-            self._rng = np.random.default_rng()
+def _parameter(name, doc):
+    """Read-only attribute over ``_name``: parameters are fixed once the env is built."""
+    def refuse(self, value):
+        cls = type(self).__name__
+        raise AttributeError(f"{cls}.{name} is read-only (tried to assign {value!r}); "
+                             f"construct a new env, e.g. make({cls!r}, {name}={value!r})")
+    return property(operator.attrgetter("_" + name), refuse, doc=doc)
 
-    def _start_episode(self, state):
-        self._state = state
-        self._elapsed = 0
-        self._done = False
-        self._ended_how = None
 
-    def _refuse_step(self, action):
-        if self._state is None:
-            raise RuntimeError(f"step(action={action!r}) called before reset(); call "
-                               f"reset(seed=...) or assign env.state first")
-        raise RuntimeError(
-            f"step(action={action!r}) called after the episode ended ({self._ended_how} "
-            f"at step {self._elapsed}); call reset() or assign env.state to start a new one")
+class _Env:
+    """Seeding, step counter, truncation and end-of-episode guard. A subclass gives the
+    physics: ``_transition(state, action) -> (state, reward, terminated)``, ``_observe``."""
+
+    max_steps = _parameter("max_steps", "Truncation horizon (steps).")
+    elapsed_steps = property(operator.attrgetter("_elapsed"), doc="Steps in this episode.")
+    np_random = property(operator.attrgetter("_rng"), doc="The env's own Generator or None.")
+    n_actions = property(operator.attrgetter("action_space.n"), doc="``action_space.n``.")
+    obs_dim = property(lambda self: self.observation_space.shape[0], doc="Observation length.")
+
+    def __init__(self, **params):
+        self._parameters = tuple(params)         # constructor order, for repr
+        for name, value in params.items():
+            setattr(self, "_" + name, value)
+        self._rng = None                         # created on the first reset, as in Gymnasium
+        self._state, self._elapsed, self._ended = None, 0, "before reset()"
+
+    def _start(self, state):
+        self._state, self._elapsed, self._ended = state, 0, None   # None: episode running
 
     def reset(self, seed=None):
-        """Draw a start state uniformly in ``[-RESET_HIGH, RESET_HIGH]``; return ``(obs, {})``.
+        """Start from ``state ~ U(-RESET_HIGH, RESET_HIGH)``, return ``(obs, {})``; an int ``seed``
+        re-seeds the env's Generator as Gymnasium's reset does, None continues it."""
+        if seed is not None:        # np.random.default_rng(seed) is what Gymnasium builds
+            self._rng = np.random.default_rng(_integer("seed", seed, 0))
+        elif self._rng is None:
+            self._rng = np.random.default_rng()
+        draw = self._rng.uniform(-self.RESET_HIGH, self.RESET_HIGH, size=len(self.STATE_NAMES))
+        self._start(tuple(draw.tolist()))
+        return self._observe(self._state), {}
 
-        One draw of ``Generator.uniform`` with per-component bounds, as Gymnasium's reset
-        makes it, so the same seed gives Gymnasium's start state.
-
-        Parameters
-        ----------
-        seed : int >= 0, np.random.SeedSequence or None
-            Re-seeds the env's Generator (``np.random.default_rng(seed)``); None continues
-            the current Generator (fresh OS entropy on the very first reset).
-        """
-        self._seed_rng(seed)
-        state = tuple(self._rng.uniform(low=-self.RESET_HIGH, high=self.RESET_HIGH).tolist())
-        self._start_episode(state)
-        return self._observe(state), {}
+    def step(self, action):
+        """One time step: ``(obs, reward, terminated, truncated, info)``; ``truncated`` on step
+        ``max_steps`` (Gymnasium's TimeLimit). After either flag, ``step`` raises RuntimeError
+        (Gymnasium only warns) until ``reset`` or a ``state`` assignment."""
+        action = _checked_action(action, self.action_space.n)
+        if self._ended is not None:
+            raise RuntimeError(f"step(action={action!r}) called {self._ended}; call "
+                               f"reset(seed=...) or assign env.state to start an episode")
+        self._state, reward, terminated = self._transition(self._state, action)
+        self._elapsed += 1
+        truncated = self._elapsed >= self._max_steps
+        if terminated or truncated:
+            how = "terminated" if terminated else "truncated"
+            self._ended = f"after the episode ended ({how} at step {self._elapsed})"
+        return self._observe(self._state), reward, terminated, truncated, {}
 
     @property
     def state(self):
-        """Physical state as a tuple of floats named by ``STATE_NAMES`` (None before the
-        first reset): Pendulum ``(θ, θ̇)``, CartPole ``(x, ẋ, θ, θ̇)``.
-
-        Assigning a sequence of that many finite numbers starts a new episode from that
-        state (step counter back to 0), so a test can start two implementations alike.
-        """
+        """Tuple of floats named by ``STATE_NAMES``; assigning one starts a new episode."""
         return self._state
 
     @state.setter
     def state(self, value):
-        self._start_episode(_checked_state(value, self.STATE_NAMES, type(self).__name__))
+        self._start(_finite_floats(f"{type(self).__name__}.state", value, self.STATE_NAMES))
 
-    @property
-    def elapsed_steps(self):
-        """Number of ``step`` calls since the last ``reset`` / ``state`` assignment."""
-        return self._elapsed
-
-    @property
-    def np_random(self):
-        """The env's own ``np.random.Generator`` (None before the first ``reset``)."""
-        return self._rng
+    def __repr__(self):
+        args = ", ".join(f"{name}={getattr(self, name)!r}" for name in self._parameters)
+        return f"{type(self).__name__}({args})"
 
 
-# ----------------------------------------------------------------------------------------
-# Pendulum
-# ----------------------------------------------------------------------------------------
+class Pendulum(_Env):
+    r"""Inverted-pendulum swing-up with length and mass, discretised torques ([12], [13]).
 
-class Pendulum(_EpisodeMixin):
-    r"""Inverted-pendulum swing-up with length and mass, discretised torques (Gym [12], [13]).
+    A uniform rod of mass m and length l hangs from a frictionless pivot; a torque u at the
+    pivot must swing it up and hold it upright. θ = 0 is upright (the goal), θ = ±π hangs
+    down; θ and u are counter-clockwise. ``state = (θ, θ̇)``, θ never wrapped.
 
-    A uniform rod of mass ``m`` and length ``l`` hangs from a frictionless pivot; a torque
-    ``u`` at the pivot must swing it up and hold it upright. ``θ = 0`` is upright (the goal),
-    ``θ = ±π`` hangs down, positive θ and u are counter-clockwise.
+    Observation (float64, shape (3,); Gymnasium: float32), bounds of ``observation_space``:
+        0  cos θ  --     [-1, 1]
+        1  sin θ  --     [-1, 1]
+        2  θ̇      rad/s  [-8, 8]
+    Actions: ``Discrete(len(torques))``, action i applies u = clip(torques[i], -2, 2) N m
+    (Gymnasium's torque is continuous; discretised here for the paper's DQN).
+    Dynamics: inertia m l²/3 about the pivot, gravity torque (m g l/2) sin θ, so
 
-    Observation, float64 array of shape (3,) (Gymnasium returns float32; same values)
+    .. math:: \ddot\theta = \frac{3g}{2l}\sin\theta + \frac{3}{m l^2}\,u
 
-    ====  =============  =======  ====  ===
-    Num   Observation    Unit     Min   Max
-    ====  =============  =======  ====  ===
-    0     cos θ          --       -1    1
-    1     sin θ          --       -1    1
-    2     θ̇              rad/s    -8    8
-    ====  =============  =======  ====  ===
+    (the mass only scales the torque term); semi-implicit Euler, dt = 0.05 s, |θ̇| <= 8:
+    "v1" (Gymnasium Pendulum-v1): θ̇' = clip(θ̇ + θ̈ dt, -8, 8), θ' = θ + θ̇' dt;
+    "v0" (gym <= 0.20 Pendulum-v0, the paper's): θ̇* = θ̇ + θ̈ dt, θ' = θ + θ̇* dt,
+    θ̇' = clip(θ̇*, -8, 8). They differ only where the clip acts (short, light experts).
+    Reward: -(wrap(θ)² + 0.1 θ̇² + 0.001 u²) on the PRE-step state, wrap(θ) = ((θ + π) mod
+    2π) - π (floored), in [-(π² + 6.4 + 0.004), 0] = [-16.2736044, 0].
+    Start: θ ~ U(-π, π), θ̇ ~ U(-1, 1). End: never terminated; truncated at ``max_steps``.
 
-    θ itself is never wrapped in the state (``env.state = (θ, θ̇)``); only the reward wraps.
+    Parameters (read-only; ``gravity_coefficient``, ``torque_coefficient`` follow them)
+        length, mass : float, default 1.0 -- rod length l (m) and mass m (kg). Paper:
+            experts l = 0.3, 0.5, 1.2, 1.5, 1.7 or m = 0.1, 0.6, 1.2, 1.8, 2.0.
+        gravity : float, default 10.0 -- g (m/s²); Gymnasium's 10.0, not 9.81.
+        torques : sequence of float, default (-2.0, -1.0, 0.0, 1.0, 2.0) -- N m per action.
+        max_steps : int, default 200 -- truncation horizon (paper Table 2: 200).
+        version : {"v1", "v0"}, default "v1" -- integrator order, see Dynamics.
 
-    Actions
-        ``Discrete(len(torques))``: action ``i`` applies ``u = clip(torques[i], -2, 2)``
-        N m. Gymnasium's action is a continuous torque; it is discretised here because the
-        paper's learner is a DQN. Torques outside ±2 are allowed and saturate exactly as
-        Gymnasium's ``np.clip`` does (actuator limit, part of the physics).
-
-    Dynamics
-        Uniform rod, moment of inertia I = m l²/3 about the pivot, gravity torque
-        (m g l/2) sin θ:
-
-        .. math:: \ddot\theta = \frac{3g}{2l}\sin\theta + \frac{3}{m l^2}\,u
-
-        so the mass only scales the torque term. Semi-implicit Euler, dt = 0.05 s:
-
-        * ``version="v1"`` (Gymnasium Pendulum-v1): θ̇' = clip(θ̇ + θ̈ dt, -8, 8);
-          θ' = θ + θ̇' dt.
-        * ``version="v0"`` (gym <= 0.20 Pendulum-v0, the paper's): θ̇* = θ̇ + θ̈ dt;
-          θ' = θ + θ̇* dt; θ̇' = clip(θ̇*, -8, 8).
-
-        The two versions coincide on every step where |θ̇*| <= 8. When the speed clip is
-        active v0 advances the angle with the UNCLIPPED speed θ̇* (faster than 8 rad/s),
-        v1 with ±8. This matters mostly for the paper's short or light experts (large
-        3g/(2l) or 3/(m l²)): under uniformly random actions (20 episodes, reset seeds
-        0-19) the clip is active on 15 % of steps at l = 0.3 and 14 % at m = 0.1, on at
-        most 5 % for the other experts and 1 % for the agent (measured with this class).
-
-    Reward
-        r = -(wrap(θ)² + 0.1 θ̇² + 0.001 u²), from the PRE-step state and the applied
-        (clipped) torque, wrap(a) = ((a + π) mod 2π) - π with a floored modulo. For
-        |θ̇| <= 8 it lies in [-(π² + 0.1·8² + 0.001·2²), 0] = [-16.2736044, 0].
-
-    Start state
-        (θ, θ̇) ~ U([-π, -1], [π, 1]) drawn with the env's own Generator in one
-        ``uniform`` call, identical to Gymnasium's ``reset(seed=seed)``.
-
-    Episode end
-        Never terminates (``terminated`` is always False); truncates after ``max_steps``
-        steps (Gymnasium's TimeLimit: 200). Calling ``step`` after the end raises until
-        ``reset`` or a ``state`` assignment starts a new episode.
-
-    Parameters
-    ----------
-    length : float, default 1.0
-        Rod length l (m). Paper: agent 1, experts 0.3, 0.5, 1.2, 1.5, 1.7.
-    mass : float, default 1.0
-        Rod mass m (kg). Paper: agent 1, experts 0.1, 0.6, 1.2, 1.8, 2.0.
-    gravity : float, default 10.0
-        Gravitational acceleration g (m/s²); Gymnasium uses 10.0, not 9.81.
-    torques : sequence of float, default (-2.0, -1.0, 0.0, 1.0, 2.0)
-        Torque (N m) of each discrete action, before the ±2 saturation.
-    max_steps : int, default 200
-        Truncation horizon (paper Table 2: 200).
-    version : {"v1", "v0"}, default "v1"
-        Integrator order, see Dynamics.
-
-    The physical parameters are read-only after construction; the derived coefficients
-    3g/(2l) and 3/(m l²) are recomputed from them on every step, never cached.
-
-    Examples
-    --------
     >>> env = Pendulum(length=0.5, version="v0")
-    >>> obs, info = env.reset(seed=0)
-    >>> obs.dtype, obs.shape, env.n_actions
-    (dtype('float64'), (3,), 5)
-    >>> env.state = (math.pi, 0.0)              # hanging down, at rest
-    >>> obs, reward, terminated, truncated, info = env.step(4)   # u = +2 N m
-    >>> round(reward, 7), terminated, truncated
-    (-9.8736044, False, False)
+    >>> env.reset(seed=0)[0].shape, env.action_space.n, env.observation_space.high.tolist()
+    ((3,), 5, [1.0, 1.0, 8.0])
+    >>> env.state = (math.pi, 0.0)                  # hanging down, at rest
+    >>> round(env.step(4)[1], 7)                    # the reward of u = +2 N m
+    -9.8736044
     """
 
-    obs_dim = 3
-    """Length of the observation vector."""
+    dt = 0.05                   # integration step (s)
+    max_speed = 8.0             # speed clip |θ̇| <= 8 (rad/s)
+    max_torque = 2.0            # actuator limit |u| <= 2 (N m)
+    speed_cost = 0.1            # weight of θ̇² in the cost
+    torque_cost = 0.001         # weight of u² in the cost
     STATE_NAMES = ("theta", "theta_dot")
-    """Names of the components of ``state``."""
-    RESET_HIGH = PENDULUM_RESET_HIGH
-    """Start state: θ ~ U(−π, π) rad, θ̇ ~ U(−1, 1) rad/s."""
+    RESET_HIGH = np.array([math.pi, 1.0])     # θ ~ U(-π, π) rad, θ̇ ~ U(-1, 1) rad/s
+    length = _parameter("length", "Rod length l (m).")
+    mass = _parameter("mass", "Rod mass m (kg).")
+    gravity = _parameter("gravity", "Gravitational acceleration g (m/s²).")
+    torques = _parameter("torques", "Torque of each action (N m), before the ±2 clip.")
+    version = _parameter("version", 'Integrator order, "v0" or "v1".')
 
     def __init__(self, length=1.0, mass=1.0, gravity=10.0,
                  torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=200, version="v1"):
-        self._length = _positive_finite("length", length, "rod length in m")
-        self._mass = _positive_finite("mass", mass, "rod mass in kg")
-        self._gravity = _positive_finite("gravity", gravity, "m/s^2")
-        self._torques = self._checked_torques(torques)
-        self._max_steps = _positive_int("max_steps", max_steps)
         if not isinstance(version, str) or version not in PENDULUM_VERSIONS:
             raise ValueError(f"version must be one of {PENDULUM_VERSIONS}, got {version!r}")
-        self._version = version
-        self._v0 = version == "v0"
-        self._init_episode()
-
-    @staticmethod
-    def _checked_torques(torques):
-        what = "torques must be a non-empty sequence of finite numbers (N m)"
-        if isinstance(torques, (str, bytes)) or not hasattr(torques, "__len__"):
-            raise TypeError(f"{what}, got {torques!r}")
-        if len(torques) == 0:
-            raise ValueError(f"{what}, got {torques!r}")
-        out = []
-        for i, u in enumerate(torques):
-            if not _is_real(u):
-                raise TypeError(f"{what}, got torques[{i}]={u!r} of type {type(u).__name__}")
-            if not math.isfinite(float(u)):
-                raise ValueError(f"{what}, got torques[{i}]={u!r}")
-            out.append(float(u))
-        return tuple(out)
-
-    length = property(lambda self: self._length, _read_only("Pendulum", "length"),
-                      doc="Rod length l (m).")
-    mass = property(lambda self: self._mass, _read_only("Pendulum", "mass"),
-                    doc="Rod mass m (kg).")
-    gravity = property(lambda self: self._gravity, _read_only("Pendulum", "gravity"),
-                       doc="Gravitational acceleration g (m/s²).")
-    torques = property(lambda self: self._torques, _read_only("Pendulum", "torques"),
-                       doc="Requested torque of each action (N m), before saturation.")
-    max_steps = property(lambda self: self._max_steps, _read_only("Pendulum", "max_steps"),
-                         doc="Truncation horizon (steps).")
-    version = property(lambda self: self._version, _read_only("Pendulum", "version"),
-                       doc='Integrator order, "v0" or "v1".')
-
-    @property
-    def n_actions(self):
-        """Number of discrete actions, ``len(torques)``."""
-        return len(self._torques)
+        super().__init__(length=_positive_finite("length", length, "rod length in m"),
+                         mass=_positive_finite("mass", mass, "rod mass in kg"),
+                         gravity=_positive_finite("gravity", gravity, "m/s^2"),
+                         torques=_finite_floats("torques", torques),
+                         max_steps=_integer("max_steps", max_steps, 1), version=version)
+        self.action_space = Discrete(len(self._torques))
+        self.observation_space = Box([-1.0, -1.0, -self.max_speed], [1.0, 1.0, self.max_speed])
 
     @property
     def gravity_coefficient(self):
-        """3g/(2l) (1/s²): θ̈ per unit sin θ, from the current parameters."""
+        """3g/(2l) (1/s²): θ̈ per unit sin θ."""
         return 3.0 * self._gravity / (2.0 * self._length)
 
     @property
     def torque_coefficient(self):
-        """3/(m l²) (1/(kg m²)): θ̈ per N m of torque, from the current parameters."""
-        return 3.0 / (self._mass * (self._length * self._length))
+        """3/(m l²) (1/(kg m²)): θ̈ per N m, the inverse of the rod's inertia m l²/3."""
+        return 3.0 / (self._mass * self._length**2)
+
+    def _transition(self, state, action):
+        theta, theta_dot = state
+        u = _clip(self._torques[action], -self.max_torque, self.max_torque)
+        wrapped = (theta + math.pi) % (2.0 * math.pi) - math.pi          # in [-π, π)
+        # squares as products, like NumPy's x**2 in Gymnasium: pow can be 1 ulp off
+        cost = (wrapped * wrapped + self.speed_cost * (theta_dot * theta_dot)
+                + self.torque_cost * (u * u))
+        theta_acc = self.gravity_coefficient * math.sin(theta) + self.torque_coefficient * u
+        free_theta_dot = theta_dot + theta_acc * self.dt                  # before the clip
+        new_theta_dot = _clip(free_theta_dot, -self.max_speed, self.max_speed)
+        # v1 moves the angle with the clipped speed, v0 (old gym) with the unclipped one
+        new_theta = theta + (free_theta_dot if self._version == "v0" else new_theta_dot) * self.dt
+        return (new_theta, new_theta_dot), -cost, False
 
     @staticmethod
     def _observe(state):
         theta, theta_dot = state
         return np.array((math.cos(theta), math.sin(theta), theta_dot))
 
-    def step(self, action):
-        """Apply torque ``torques[action]`` (saturated at ±2 N m) for dt = 0.05 s.
 
-        Returns ``(obs, reward, terminated, truncated, info)`` with ``obs`` of shape (3,),
-        ``reward`` a float in [-16.2736044, 0] (for |θ̇| <= 8), ``terminated`` always False.
-        """
-        n_actions = len(self._torques)
-        if type(action) is not int or not 0 <= action < n_actions:
-            action = _checked_action(action, n_actions)
-        if self._done:
-            self._refuse_step(action)
-        theta, theta_dot = self._state
-        length = self._length
-        u = self._torques[action]
-        # actuator saturation, np.clip(u, -2, 2) as in Gymnasium; branches cost ~20 ns,
-        # min(max(...)) ~190 ns (timeit, Python 3.11)
-        if u > PENDULUM_MAX_TORQUE:
-            u = PENDULUM_MAX_TORQUE
-        elif u < -PENDULUM_MAX_TORQUE:
-            u = -PENDULUM_MAX_TORQUE
-        wrapped = (theta + math.pi) % (2.0 * math.pi) - math.pi
-        cost = (wrapped * wrapped + PENDULUM_SPEED_COST * (theta_dot * theta_dot)
-                + PENDULUM_TORQUE_COST * (u * u))
-        # θ̈ = 3g/(2l) sin θ + 3/(m l²) u (uniform rod about its end); the coefficients
-        # are those of the properties, recomputed here from the parameters
-        theta_acc = (3.0 * self._gravity / (2.0 * length) * math.sin(theta)
-                     + 3.0 / (self._mass * (length * length)) * u)
-        unclipped = theta_dot + theta_acc * PENDULUM_DT
-        if unclipped > PENDULUM_MAX_SPEED:
-            new_theta_dot = PENDULUM_MAX_SPEED
-        elif unclipped < -PENDULUM_MAX_SPEED:
-            new_theta_dot = -PENDULUM_MAX_SPEED
-        else:
-            new_theta_dot = unclipped
-        # v1 moves the angle with the clipped speed, v0 (old gym) with the unclipped one
-        new_theta = theta + (unclipped if self._v0 else new_theta_dot) * PENDULUM_DT
-        self._state = (new_theta, new_theta_dot)
-        self._elapsed += 1
-        truncated = self._elapsed >= self._max_steps
-        if truncated:
-            self._done = True
-            self._ended_how = "truncated"
-        obs = np.array((math.cos(new_theta), math.sin(new_theta), new_theta_dot))
-        return obs, -cost, False, truncated, {}
+class CartPole(_Env):
+    r"""Cart-pole balancing (Barto, Sutton & Anderson [14]; Gym/Gymnasium CartPole [12, 13]).
 
-    def __repr__(self):
-        return (f"Pendulum(length={self._length!r}, mass={self._mass!r}, "
-                f"gravity={self._gravity!r}, torques={self._torques!r}, "
-                f"max_steps={self._max_steps!r}, version={self._version!r})")
+    A pole is hinged on a cart moving on a frictionless track; pushing the cart left or
+    right must keep the pole upright and the cart on the track. θ = 0 is upright, positive
+    θ leans towards +x.
 
+    Observation = ``state`` (float64, shape (4,); Gymnasium: float32); ``observation_space``
+    bounds are twice the termination limits, as Gymnasium's:
+        0  cart position x  m      ±4.8    (terminated beyond ±2.4)
+        1  cart velocity ẋ  m/s    ±inf
+        2  pole angle θ     rad    ±0.419  (terminated beyond ±0.2094 = 12°)
+        3  pole rate θ̇      rad/s  ±inf
+    Actions: ``Discrete(2)``, 0 pushes the cart with F = -10 N, 1 with F = +10 N.
+    Dynamics, with l the HALF pole length, M = m_c + m_p (``total_mass``) and m_p l
+    (``polemass_length``), both computed from the parameters on every step:
 
-# ----------------------------------------------------------------------------------------
-# CartPole
-# ----------------------------------------------------------------------------------------
+    .. math::
 
-class CartPole(_EpisodeMixin):
-    r"""Cart-pole balancing (Barto, Sutton & Anderson [14]; Gym/Gymnasium CartPole [12], [13]).
+        t = \frac{F + m_p l \dot\theta^2 \sin\theta}{M}, \quad
+        \ddot\theta = \frac{g\sin\theta - t\cos\theta}{l\,(4/3 - m_p\cos^2\theta / M)},
+        \quad \ddot x = t - \frac{m_p l\,\ddot\theta\cos\theta}{M};
 
-    A pole is hinged on a cart that moves on a frictionless track; pushing the cart left or
-    right must keep the pole upright and the cart on the track. ``θ = 0`` is upright and
-    positive θ leans towards +x.
+    explicit Euler, tau = 0.02 s, positions with the OLD velocities: x += tau ẋ,
+    ẋ += tau ẍ, θ += tau θ̇, θ̇ += tau θ̈.
+    Reward: 1.0 on every step, the terminating one included (return = episode length).
+    Start: (x, ẋ, θ, θ̇) ~ U(-0.05, 0.05)⁴. End: terminated when |x| > 2.4 or |θ| > 12°
+    (strict, new state); truncated at ``max_steps`` (CartPole-v0, the paper's: 200).
 
-    Observation, float64 array of shape (4,) (Gymnasium returns float32; same values),
-    equal to ``env.state``
+    Parameters (read-only)
+        length : float, default 0.5 -- HALF the pole length l (m), pivot to centre of mass
+            (Gymnasium's ``length``). Paper: agent 0.5, experts 0.1, 0.3, 1.2, 1.5, 2.0.
+        masscart, masspole : float, default 1.0, 0.1 -- cart mass m_c, pole mass m_p (kg).
+            Paper m_c: agent 1, experts 0.001, 0.5, 2.1, 5.0, 8.0.
+        gravity : float, default 9.8 -- g (m/s²).
+        max_steps : int, default 200 -- truncation horizon (paper Table 2, CartPole-v0).
 
-    ====  ======================  =====  ===========================================
-    Num   Observation             Unit   Range while the episode runs
-    ====  ======================  =====  ===========================================
-    0     cart position x         m      [-2.4, 2.4]
-    1     cart velocity ẋ         m/s    unbounded
-    2     pole angle θ            rad    [-0.2094, 0.2094] (±12°)
-    3     pole angular rate θ̇     rad/s  unbounded
-    ====  ======================  =====  ===========================================
+    Gymnasium's ``CartPoleEnv`` caches ``total_mass`` and ``polemass_length`` in ``__init__``,
+    so assigning its ``masscart`` later changes nothing. With ``masscart=0.001`` (a paper
+    expert) one push from rest changes θ̇ by 11.5 rad/s; from rest every episode ends at step 2.
 
-    Actions
-        ``Discrete(2)``: 0 pushes the cart with F = -10 N, 1 with F = +10 N. There is no
-        "no push" action.
-
-    Dynamics
-        With l the HALF pole length, M = m_c + m_p (``total_mass``) and m_p l
-        (``polemass_length``):
-
-        .. math::
-
-            t = \frac{F + m_p l \dot\theta^2 \sin\theta}{M}, \qquad
-            \ddot\theta = \frac{g\sin\theta - t\cos\theta}
-                               {l\,(4/3 - m_p\cos^2\theta / M)}, \qquad
-            \ddot x = t - \frac{m_p l\,\ddot\theta\cos\theta}{M}.
-
-        Explicit Euler, tau = 0.02 s, positions with the OLD velocities:
-        x += tau ẋ; ẋ += tau ẍ; θ += tau θ̇; θ̇ += tau θ̈.
-
-    Reward
-        1.0 on every step, the terminating one included; an episode's return equals its
-        length, in [1, max_steps].
-
-    Start state
-        (x, ẋ, θ, θ̇) ~ U(-0.05, 0.05)⁴, one ``uniform(size=4)`` draw with the env's own
-        Generator, identical to Gymnasium's ``reset(seed=seed)``.
-
-    Episode end
-        Terminated when |x| > 2.4 or |θ| > 12° (strict, on the new state). Truncated when
-        ``max_steps`` steps have run (CartPole-v0, the paper's: 200; v1: 500); both flags
-        can be True on the same step, as with Gymnasium's TimeLimit. Calling ``step``
-        after the end raises (Gymnasium only warns) until ``reset`` or a ``state``
-        assignment starts a new episode.
-
-    Parameters
-    ----------
-    length : float, default 0.5
-        HALF the pole length l (m), pivot to centre of mass (Gymnasium's ``length``).
-        Paper: agent 0.5, experts 0.1, 0.3, 1.2, 1.5, 2.0.
-    masscart : float, default 1.0
-        Cart mass m_c (kg). Paper: agent 1, experts 0.001, 0.5, 2.1, 5.0, 8.0.
-    masspole : float, default 0.1
-        Pole mass m_p (kg).
-    gravity : float, default 9.8
-        Gravitational acceleration g (m/s²).
-    max_steps : int, default 200
-        Truncation horizon (paper Table 2 and CartPole-v0: 200).
-
-    Notes
-    -----
-    Stale-attribute pitfall of Gymnasium's ``CartPoleEnv``: it computes ``total_mass`` and
-    ``polemass_length`` once in ``__init__``. Assigning ``env.unwrapped.length`` afterwards
-    changes only the denominator of θ̈ (``polemass_length`` keeps the old length);
-    assigning ``env.unwrapped.masscart`` changes nothing at all (masscart is read only
-    through ``total_mass``); assigning on the wrapper returned by ``gym.make`` sets an
-    attribute of the wrapper that the physics never reads (all three checked with
-    Gymnasium 1.4). Here the parameters are read-only and ``total_mass`` /
-    ``polemass_length`` are recomputed from them on every step.
-
-    With ``masscart=0.001`` (a paper expert) one push from the zero state changes θ̇ by
-    11.5 rad/s, and every action sequence terminates at step 2 (θ = ±0.23 rad > 12°;
-    exhaustive search, ``test_cartpole_masscart_0001_no_sequence_survives_past_step_2``),
-    so that expert's demonstration is two states long.
-
-    Examples
-    --------
     >>> env = CartPole(masscart=0.001)
-    >>> obs, info = env.reset(seed=0)
     >>> env.state = (0.0, 0.0, 0.0, 0.0)
-    >>> obs, reward, terminated, truncated, info = env.step(1)
-    >>> terminated, reward, env.elapsed_steps
-    (False, 1.0, 1)
+    >>> env.step(1)[1:3], env.elapsed_steps, round(env.state[3], 1)   # reward, terminated
+    ((1.0, False), 1, -11.5)
     """
 
-    obs_dim = 4
-    """Length of the observation vector."""
+    tau = 0.02                                          # integration step (s)
+    force_mag = 10.0                                    # |F| of a push (N)
+    x_threshold = 2.4                                   # terminated when |x| > 2.4 (m)
+    theta_threshold_radians = 12 * 2 * math.pi / 360    # terminated when |θ| > 12° (rad)
     STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")
-    """Names of the components of ``state``."""
-    RESET_HIGH = np.full(4, CARTPOLE_RESET_HIGH)
-    """Start state: each component ~ U(−0.05, 0.05)."""
-    n_actions = 2
-    """Number of discrete actions (push left, push right)."""
+    RESET_HIGH = 0.05           # each of (x, ẋ, θ, θ̇) ~ U(-0.05, 0.05), as Gymnasium draws it
+    length = _parameter("length", "HALF the pole length l (m).")
+    masscart = _parameter("masscart", "Cart mass m_c (kg).")
+    masspole = _parameter("masspole", "Pole mass m_p (kg).")
+    gravity = _parameter("gravity", "Gravitational acceleration g (m/s²).")
 
     def __init__(self, length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, max_steps=200):
-        self._length = _positive_finite("length", length, "HALF pole length in m")
-        self._masscart = _positive_finite("masscart", masscart, "cart mass in kg")
-        self._masspole = _positive_finite("masspole", masspole, "pole mass in kg")
-        self._gravity = _positive_finite("gravity", gravity, "m/s^2")
-        self._max_steps = _positive_int("max_steps", max_steps)
-        self._init_episode()
-
-    length = property(lambda self: self._length, _read_only("CartPole", "length"),
-                      doc="HALF the pole length l (m).")
-    masscart = property(lambda self: self._masscart, _read_only("CartPole", "masscart"),
-                        doc="Cart mass m_c (kg).")
-    masspole = property(lambda self: self._masspole, _read_only("CartPole", "masspole"),
-                        doc="Pole mass m_p (kg).")
-    gravity = property(lambda self: self._gravity, _read_only("CartPole", "gravity"),
-                       doc="Gravitational acceleration g (m/s²).")
-    max_steps = property(lambda self: self._max_steps, _read_only("CartPole", "max_steps"),
-                         doc="Truncation horizon (steps).")
+        super().__init__(length=_positive_finite("length", length, "HALF pole length in m"),
+                         masscart=_positive_finite("masscart", masscart, "cart mass in kg"),
+                         masspole=_positive_finite("masspole", masspole, "pole mass in kg"),
+                         gravity=_positive_finite("gravity", gravity, "m/s^2"),
+                         max_steps=_integer("max_steps", max_steps, 1))
+        self.action_space = Discrete(2)
+        high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
+        self.observation_space = Box(-np.array(high), high)
 
     @property
     def total_mass(self):
-        """M = m_c + m_p (kg), from the current parameters."""
+        """M = m_c + m_p (kg)."""
         return self._masspole + self._masscart
 
     @property
     def polemass_length(self):
-        """m_p l (kg m), from the current parameters."""
+        """m_p l (kg m)."""
         return self._masspole * self._length
+
+    def _transition(self, state, action):
+        x, x_dot, theta, theta_dot = state
+        force = self.force_mag if action == 1 else -self.force_mag
+        total_mass, polemass_length = self.total_mass, self.polemass_length
+        cos_t, sin_t = math.cos(theta), math.sin(theta)
+        temp = (force + polemass_length * (theta_dot * theta_dot) * sin_t) / total_mass
+        theta_acc = (self._gravity * sin_t - cos_t * temp) / (   # squares as in Pendulum
+            self._length * (4.0 / 3.0 - self._masspole * (cos_t * cos_t) / total_mass))
+        x_acc = temp - polemass_length * theta_acc * cos_t / total_mass
+        # explicit Euler: every position moves with its pre-step velocity
+        x, x_dot = x + self.tau * x_dot, x_dot + self.tau * x_acc
+        theta, theta_dot = theta + self.tau * theta_dot, theta_dot + self.tau * theta_acc
+        terminated = abs(x) > self.x_threshold or abs(theta) > self.theta_threshold_radians
+        return (x, x_dot, theta, theta_dot), 1.0, terminated
 
     @staticmethod
     def _observe(state):
         return np.array(state)
 
-    def step(self, action):
-        """Push the cart with F = ±10 N for tau = 0.02 s.
 
-        Returns ``(obs, reward, terminated, truncated, info)`` with ``obs`` of shape (4,)
-        and ``reward`` = 1.0.
-        """
-        if type(action) is not int or not 0 <= action < 2:
-            action = _checked_action(action, 2)
-        if self._done:
-            self._refuse_step(action)
-        x, x_dot, theta, theta_dot = self._state
-        masspole = self._masspole
-        length = self._length
-        # derived quantities recomputed from the parameters on every step (never cached:
-        # Gymnasium's pitfall); same expressions as the properties, inlined because a
-        # property call costs ~70 ns against ~20 ns (timeit)
-        total_mass = masspole + self._masscart
-        polemass_length = masspole * length
-        force = CARTPOLE_FORCE_MAG if action == 1 else -CARTPOLE_FORCE_MAG
-        cos_t = math.cos(theta)
-        sin_t = math.sin(theta)
-        temp = (force + polemass_length * (theta_dot * theta_dot) * sin_t) / total_mass
-        theta_acc = (self._gravity * sin_t - cos_t * temp) / (
-            length * (4.0 / 3.0 - masspole * (cos_t * cos_t) / total_mass))
-        x_acc = temp - polemass_length * theta_acc * cos_t / total_mass
-        # explicit Euler: every position update uses the pre-step velocity
-        x = x + CARTPOLE_TAU * x_dot
-        x_dot = x_dot + CARTPOLE_TAU * x_acc
-        theta = theta + CARTPOLE_TAU * theta_dot
-        theta_dot = theta_dot + CARTPOLE_TAU * theta_acc
-        self._state = (x, x_dot, theta, theta_dot)
-        self._elapsed += 1
-        terminated = (x < -CARTPOLE_X_THRESHOLD or x > CARTPOLE_X_THRESHOLD
-                      or theta < -CARTPOLE_THETA_THRESHOLD
-                      or theta > CARTPOLE_THETA_THRESHOLD)
-        truncated = self._elapsed >= self._max_steps
-        if terminated or truncated:
-            self._done = True
-            self._ended_how = "terminated" if terminated else "truncated"
-        return np.array((x, x_dot, theta, theta_dot)), CARTPOLE_REWARD, terminated, \
-            truncated, {}
-
-    def __repr__(self):
-        return (f"CartPole(length={self._length!r}, masscart={self._masscart!r}, "
-                f"masspole={self._masspole!r}, gravity={self._gravity!r}, "
-                f"max_steps={self._max_steps!r})")
-
-
-# ----------------------------------------------------------------------------------------
-# Registry
-# ----------------------------------------------------------------------------------------
-
-_REGISTRY = MappingProxyType({"Pendulum": Pendulum, "CartPole": CartPole})
-
-
+# ---- Construction by name, and the paper's experts ----
 def make(name, **params):
-    """Construct ``Pendulum`` or ``CartPole`` by name with constructor keyword ``params``.
+    """``Pendulum`` or ``CartPole`` by name, built with constructor keywords ``params``.
 
-    Parameters
-    ----------
-    name : {"Pendulum", "CartPole"}
-    **params
-        Keyword arguments of the chosen constructor (validated there).
-
-    Examples
-    --------
     >>> make("CartPole", **PAPER_EXPERTS["CartPole"]["agent"])
     CartPole(length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, max_steps=200)
     """
-    if not isinstance(name, str) or name not in _REGISTRY:
-        raise ValueError(f"name must be one of {tuple(_REGISTRY)}, got {name!r}")
-    return _REGISTRY[name](**params)
+    classes = {"Pendulum": Pendulum, "CartPole": CartPole}
+    if not isinstance(name, str) or name not in classes:
+        raise ValueError(f"name must be one of {tuple(classes)}, got {name!r}")
+    return classes[name](**params)
 
 
 def expert_params(name, varied):
-    """Constructor kwargs of the five experts of Table 1 that vary parameter ``varied``.
+    """Constructor kwargs of the five Table 1 experts of ``name`` varying ``varied`` ("length"
+    or "mass" / "masscart"): the agent's dict with that key replaced, in Table 1's order.
 
-    Each expert is the agent's parameter dict with the key ``varied`` replaced by one
-    value from ``PAPER_EXPERTS[name]["experts"][varied]``.
-
-    Parameters
-    ----------
-    name : {"Pendulum", "CartPole"}
-    varied : str
-        "length" or "mass" for Pendulum; "length" or "masscart" for CartPole.
-
-    Returns
-    -------
-    tuple of dict, length 5, in the order of Table 1.
-
-    Examples
-    --------
     >>> expert_params("Pendulum", "mass")[0]
     {'length': 1.0, 'mass': 0.1}
     """
