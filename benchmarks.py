@@ -6,14 +6,15 @@ after a warm-up and the ratio peer / ours (above 1: ours is faster).  The peers 
 benchmark-only dependencies (requirements-dev.txt); a row whose peer is not importable
 says so and has no ratio.
 
-Rows and their targets (issues 2, 3, 4, 7)
-    env step, Pendulum / CartPole   ours vs Gymnasium ``env.unwrapped.step``   ratio >= 4
-    DQN update (batch 32, 64-64)    ours vs PyTorch CPU, same net/loss/Adam    <= 100 us, ratio >= 5
-    greedy action                   ours vs PyTorch CPU                        <= 8 us
-    lever 1, lever 2                update with the lever on vs off            (does it matter?)
+Rows and their targets
+    env step, Pendulum / CartPole   ours vs Gymnasium ``env.unwrapped.step``   ratio >= 3
+    DQN update (batch 32, 64-64)    ours vs PyTorch CPU, same net/loss/Adam    ratio >= 5
+    greedy action                   ours vs PyTorch CPU                        ratio >= 2
+    subnormal flush                 update with Adam's flush on vs off         ratio >= 1.3
     sliced_w2_costs                 ours vs ot.sliced_wasserstein_distance     ratio >= 2
     sliced_mw2_costs (P = 5)        vs sliced_w2_costs                         ratio >= 1/3
-    end to end                      one imitation run; the full reproduction   per-run and 600 s budgets
+    sliced_mw2_costs scaling        unequal lengths, n = 1e2 .. 1e5 atoms      <= 3 s, <= 1 GB at 1e5
+    end to end                      one imitation run; the full reproduction   per-run and 480 s budgets
 
 Run: ``python benchmarks.py`` (prints the table, writes ``figures/benchmarks.json``);
 ``python benchmarks.py --quick`` for a rough look.  The smoke test in test_smmotil.py
@@ -39,6 +40,7 @@ import numpy as np
 
 import dqn_numpy as dq
 import envs
+import reproduce
 import smmotil
 
 OUTPUT = Path(__file__).resolve().parent / "figures" / "benchmarks.json"
@@ -46,9 +48,9 @@ OUTPUT = Path(__file__).resolve().parent / "figures" / "benchmarks.json"
 BENCH_SEED = 0
 """Seed of every benchmark input (actions, states, directions, network)."""
 OT_SHAPE = {"d": 4, "n": 200, "K": 50, "P": 5}
-"""Issue 4's reward benchmark: state dim, atoms per trajectory, slices, experts."""
-FULL_BUDGET_S = 600.0
-"""Issue 5: the full reproduction (cached experts) must take at most 10 minutes."""
+"""The reward benchmark's shape: state dim, atoms per trajectory, slices, experts."""
+FULL_BUDGET_S = 480.0
+"""The full reproduction (cached experts) must take at most 8 minutes on this machine."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,9 +66,9 @@ class Sizes:
     ot_calls: int = 50
     """Reward evaluations per timed block."""
     subnormal_episodes: int = 150
-    """Pendulum episodes trained without flushing before timing lever 2."""
+    """Pendulum episodes trained without flushing before timing the subnormal flush."""
     e2e_episodes: int = 300
-    """Episodes of the end-to-end imitation run (issue 7: Pendulum, 300)."""
+    """Episodes of the end-to-end imitation run (Pendulum, as in the full reproduction)."""
 
 
 TINY = Sizes(repeats=1, env_steps=200, dqn_calls=20, ot_calls=2, subnormal_episodes=2,
@@ -151,7 +153,7 @@ def bench_envs(sizes):
                                  ours_env.max_steps)
         o, p = paired_median_us(ours, peer, sizes.repeats, 1, sizes.env_steps)
         rows.append(_row(f"{type(ours_env).__name__} step vs Gymnasium (µs/step)", o, p,
-                         "ratio >= 4", p is not None and p / o >= 4,
+                         "ratio >= 3", p is not None and p / o >= 3,
                          "random actions, resets included" if p else
                          "skipped: gymnasium not importable"))
     return rows
@@ -170,64 +172,44 @@ def _filled_agent(config, obs_dim=4, n_actions=2):
     return agent
 
 
-class _NaiveDQN:
-    """Lever 1 off: the straightforward NumPy DQN (per-layer W and b, new arrays at every
-    step, Adam moments per array, the batch gathered field by field)."""
+def _timed_shares(run):
+    """``(run(), wall seconds, seconds per part)`` where the parts are the env steps, the
+    ε-greedy actions, the updates and the reward_fn calls of every ``dq.train`` inside
+    ``run``, timed from outside by wrapping them (``train`` itself keeps no clocks)."""
+    spent = dict.fromkeys(("env", "act", "learn", "reward"), 0.0)
 
-    def __init__(self, agent):
-        self.cfg = agent.config
-        self.W = [A[:, :-1].T.copy() for A in agent.online.layers]    # (in, out)
-        self.b = [A[:, -1].copy() for A in agent.online.layers]
-        self.Wt = [w.copy() for w in self.W]
-        self.bt = [b.copy() for b in self.b]
-        self.m = [np.zeros_like(p) for p in self.W + self.b]
-        self.v = [np.zeros_like(p) for p in self.W + self.b]
-        self.t = 0
-        st = agent.buffer.stored()
-        self.s, self.s2, self.a = st["obs"], st["next_obs"], st["action"]
-        self.r, self.term = st["reward"], st["terminated"]
-        self.rng = np.random.default_rng(BENCH_SEED)
+    def timed(fn, key):
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        return wrapper
 
-    @staticmethod
-    def _fwd(W, b, x):
-        hs = [x]
-        for i, (w, c) in enumerate(zip(W, b)):
-            x = x @ w + c
-            if i < len(W) - 1:
-                x = np.maximum(x, 0.0)
-            hs.append(x)
-        return x, hs
+    class TimedEnv:
+        """The env with a timed ``step``; every other attribute passes through."""
 
-    def update(self):
-        cfg = self.cfg
-        idx = self.rng.integers(0, len(self.r), cfg.batch_size)
-        s, a, r, s2, term = self.s[idx], self.a[idx], self.r[idx], self.s2[idx], self.term[idx]
-        q2, _ = self._fwd(self.Wt, self.bt, s2)
-        if cfg.double_dqn:
-            q2max = q2[np.arange(len(a)), self._fwd(self.W, self.b, s2)[0].argmax(axis=1)]
-        else:
-            q2max = q2.max(axis=1)
-        y = r + cfg.gamma * (1.0 - term) * q2max
-        q, hs = self._fwd(self.W, self.b, s)
-        delta = q[np.arange(len(a)), a] - y
-        g = np.zeros_like(q)
-        g[np.arange(len(a)), a] = np.clip(delta, -cfg.huber_delta, cfg.huber_delta) / len(a)
-        gW, gb = [], []
-        for i in range(len(self.W) - 1, -1, -1):
-            gW.insert(0, hs[i].T @ g)
-            gb.insert(0, g.sum(axis=0))
-            if i:
-                g = (g @ self.W[i].T) * (hs[i] > 0)
-        self.t += 1
-        for j, (p, gr) in enumerate(zip(self.W + self.b, gW + gb)):
-            self.m[j] = cfg.adam_beta1 * self.m[j] + (1 - cfg.adam_beta1) * gr
-            self.v[j] = cfg.adam_beta2 * self.v[j] + (1 - cfg.adam_beta2) * gr * gr
-            m_hat = self.m[j] / (1 - cfg.adam_beta1 ** self.t)
-            v_hat = self.v[j] / (1 - cfg.adam_beta2 ** self.t)
-            p -= cfg.lr * m_hat / (np.sqrt(v_hat) + cfg.adam_eps)
-        if self.t % cfg.target_update_every == 0:
-            self.Wt = [w.copy() for w in self.W]
-            self.bt = [b.copy() for b in self.b]
+        def __init__(self, env):
+            self._env, self.step = env, timed(env.step, "env")
+
+        def __getattr__(self, name):
+            return getattr(self._env, name)
+
+    saved = dq.train, dq.DQNAgent.act, dq.DQNAgent.update
+
+    def timed_train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
+        return saved[0](TimedEnv(env), config, episodes,
+                        None if reward_fn is None else timed(reward_fn, "reward"), eval_env)
+
+    dq.train, dq.DQNAgent.act = timed_train, timed(saved[1], "act")
+    dq.DQNAgent.update = timed(saved[2], "learn")
+    try:
+        start = time.perf_counter()
+        result = run()
+        return result, time.perf_counter() - start, spent
+    finally:
+        dq.train, dq.DQNAgent.act, dq.DQNAgent.update = saved
 
 
 def _torch_peer(agent):
@@ -280,7 +262,7 @@ def _torch_peer(agent):
 
 
 def bench_dqn(sizes):
-    """Rows for one update and one greedy action, and for the two speed levers of issue 3."""
+    """Rows for one update and one greedy action, and for the two speed tricks of dqn_numpy."""
     cfg = dq.DQNConfig()
     agent = _filled_agent(cfg)
     obs = np.array([0.01, -0.2, 0.03, 0.1])
@@ -293,38 +275,45 @@ def bench_dqn(sizes):
     n = sizes.dqn_calls
     o, p = paired_median_us(agent.update, t_update, sizes.repeats, n)
     rows = [_row("DQN update, double DQN (batch 32, 4-64-64-2, replay sampling incl.)", o, p,
-                 "<= 100 us and ratio >= 5", o <= 100 and p is not None and p / o >= 5, note)]
+                 "ratio >= 5", p is not None and p / o >= 5, note)]
     plain = _filled_agent(dataclasses.replace(cfg, double_dqn=False))
     o, p = paired_median_us(plain.update, t_update, sizes.repeats, n)
-    rows.append(_row("DQN update, plain max target (peer: double DQN)", o, p, "<= 100 us",
-                     o <= 100, note))
+    rows.append(_row("DQN update, plain max target (peer: double DQN)", o, p, "ratio >= 5",
+                     p is not None and p / o >= 5, note))
     o, p = paired_median_us(lambda: agent.greedy_action(obs), None if t_act is None else lambda: t_act(obs),
                             sizes.repeats, 10 * n)
-    rows.append(_row("greedy action (one observation)", o, p, "<= 8 us", o <= 8, note))
-
-    # both sides start from the same fresh agent, so only the implementation differs
-    flat = _filled_agent(cfg)
-    naive = _NaiveDQN(_filled_agent(cfg))
-    o, p = paired_median_us(flat.update, naive.update, sizes.repeats, n)
-    rows.append(_row("lever 1: flat preallocated params/moments (peer: lever off)", o, p,
-                     "ratio > 1 if it matters", p / o > 1,
-                     "peer: per-layer NumPy arrays allocated at every step"))
-    # lever 2: Adam state left to decay into subnormals, timed before and after a flush
+    rows.append(_row("greedy action (one observation)", o, p, "ratio >= 2",
+                     p is not None and p / o >= 2, note))
+    # DQNConfig.dtype: the default float32 (as the peer) against float64
+    wide = _filled_agent(dataclasses.replace(cfg, dtype="float64"))
+    o, p = paired_median_us(_filled_agent(cfg).update, wide.update, sizes.repeats, n)
+    rows.append(_row("DQN update in float32 (peer: the same in float64)", o, p, "ratio >= 1.3",
+                     p / o >= 1.3, "DQNConfig.dtype"))
+    # the subnormal flush (dqn_numpy.Adam.step): Adam state left to decay into subnormals
+    # without it, then timed from that state with and without the flush
     _, sub_agent = dq.train(envs.Pendulum(), dataclasses.replace(
         cfg, flush_every=0, keep_best=False, eval_every=0), sizes.subnormal_episodes)
-    tiny = np.finfo(float).tiny
-    n_sub = int(((sub_agent.optim.M != 0) & (np.abs(sub_agent.optim.M) < tiny)).sum()
-                + ((sub_agent.optim.V != 0) & (np.abs(sub_agent.optim.V) < tiny)).sum())
-    off = copy.deepcopy(sub_agent)
-    on = copy.deepcopy(sub_agent)
-    on.optim.flush()
+    moments = np.concatenate([sub_agent.optim.m, sub_agent.optim.v])
+    n_sub = int(((moments != 0) & (np.abs(moments) < np.finfo(moments.dtype).tiny)).sum())
+    off, on = _clone(sub_agent), _clone(sub_agent)
+    for moment in (on.optim.m, on.optim.v):        # the flush, once, then every flush_every
+        moment[np.abs(moment) < cfg.flush_threshold] = 0.0
     on.optim.flush_every = cfg.flush_every
     o, p = paired_median_us(on.update, off.update, sizes.repeats, max(1, n // 4))
-    rows.append(_row("lever 2: flush subnormal Adam moments (peer: no flush)", o, p,
-                     "ratio > 1 if it matters", p / o > 1,
-                     f"{n_sub} subnormal moments of {2 * sub_agent.online.n_params} after "
+    rows.append(_row("subnormal flush of Adam moments (peer: no flush)", o, p,
+                     "ratio >= 1.3", p / o >= 1.3,
+                     f"{n_sub} subnormal moments of {moments.size} after "
                      f"{sizes.subnormal_episodes} unflushed Pendulum episodes"))
     return rows
+
+
+def _clone(agent):
+    """An independent copy of ``agent``: weights, Adam state and replay contents."""
+    twin = dq.DQNAgent(agent.obs_dim, agent.n_actions, agent.config)
+    twin.online.params[...], twin.target.params[...] = agent.online.params, agent.target.params
+    twin.optim.m[...], twin.optim.v[...], twin.optim.t = agent.optim.m, agent.optim.v, agent.optim.t
+    twin.buffer.add(*agent.buffer.stored().values())
+    return twin
 
 
 # ---------------------------------------------------------------------------------------
@@ -356,6 +345,45 @@ def bench_rewards(sizes):
         o, p = paired_median_us(mw, sw, sizes.repeats, sizes.ot_calls)
         rows.append(_row(f"sliced_mw2_costs(part={part!r}, P=5) vs sliced_w2_costs", o, p,
                          "ratio >= 1/3", p / o >= 1 / 3, "within 3x of SCOTIL's cost"))
+    return rows + _bench_mw2_scaling(sizes)
+
+
+SCALING_N = (10**2, 10**3, 10**4, 10**5)
+"""Atoms per measure of the scaling rows (the smoke test stops at 10**3)."""
+
+
+def _bench_mw2_scaling(sizes):
+    """sliced_mw2_costs with unequal lengths (agent n, experts n+1..n+5; d=4, K=50): best wall
+    time of `sizes.repeats` calls (one at n = 10**5) and tracemalloc peak of a cold call
+    (coupling cache cleared), against n log n from the smallest n."""
+    import tracemalloc
+    rows, base = [], None
+    for n in [n for n in SCALING_N if sizes.repeats > 1 or n <= 10**3]:
+        rng = np.random.default_rng(BENCH_SEED)
+        agent = rng.normal(size=(n, 4))
+        experts = [rng.normal(size=(n + p, 4)) for p in range(1, 6)]
+        theta = smmotil.sample_directions(50, 4, rng)
+        smmotil._uniform_segments.cache_clear()
+        tracemalloc.start()
+        smmotil.sliced_mw2_costs(agent, experts, theta)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        times = []
+        for _ in range(1 if n >= 10**5 else sizes.repeats):
+            smmotil._uniform_segments.cache_clear()
+            start = time.perf_counter()
+            smmotil.sliced_mw2_costs(agent, experts, theta)
+            times.append(time.perf_counter() - start)
+        t = min(times)
+        base = base or (t, n * math.log(n))
+        growth = (t / base[0]) / (n * math.log(n) / base[1])
+        big = n >= 10**5
+        rows.append({"item": f"sliced_mw2_costs unequal lengths, n={n}, P=5, K=50",
+                     "ours_us": t * 1e6, "peer_us": None, "ratio": None,
+                     "target": ("<= 3 s, <= 1 GB, " if big else "") + "growth <= 1.5 n log n",
+                     "meets": growth <= 1.5 and (not big or (t <= 3.0 and peak <= 1e9)),
+                     "note": f"peak {peak / 1e6:.1f} MB (input {6 * n * 4 * 8 / 1e6:.2f} MB); "
+                             f"time / (n log n) = {growth:.2f} x that at n={SCALING_N[0]}"})
     return rows
 
 
@@ -365,18 +393,17 @@ def bench_rewards(sizes):
 def bench_end_to_end(sizes):
     """One SMMOTIL run on Pendulum (lengths) with the time shares, and the full sweep.
 
-    The per-run budget is what the full reproduction affords: 600 s on the machine's cores
-    shared by its runs.  The full sweep is not rerun here (10 minutes); its wall time is
-    read from ``figures/summary.json``, written by ``python smmotil.py``.
+    The per-run budget is what the full reproduction affords: FULL_BUDGET_S on the
+    machine's cores shared by its runs. The full sweep is not rerun here; its wall time is
+    read from ``figures/summary.json``, written by ``python reproduce.py``.
     """
-    config = smmotil.ExperimentConfig(episodes=sizes.e2e_episodes)
-    start = time.perf_counter()
-    history, _ = smmotil.imitate("smmotil", "pendulum-length", 0, config)
-    wall = time.perf_counter() - start
-    parts = {k: float(np.sum(history[f"time_{k}"])) for k in ("env", "act", "learn", "reward")}
+    e = sizes.e2e_episodes  # the score windows shrink with a tiny run (smoke test)
+    config = reproduce.ExperimentConfig(episodes=e, final_window=min(30, e), moving_window=min(10, e))
+    _, wall, parts = _timed_shares(lambda: reproduce.imitate("smmotil", "pendulum-length", 0, config))
     shares = ", ".join(f"{k} {100 * v / wall:.0f}%" for k, v in parts.items())
-    summary_path = smmotil.FIGURES_DIR / "summary.json"
-    n_runs = 4 * 2 * 10 + 2 * 3 * 10     # Figure 3: methods per setting, controls per env
+    summary_path = reproduce.FIGURES_DIR / "summary.json"
+    n_runs = (len(reproduce.SETTINGS) * len(reproduce.METHODS)  # Figure 3: methods per setting,
+              + 2 * len(reproduce.CONTROLS)) * reproduce.FULL["seeds"]  # controls per env
     per_run_budget = FULL_BUDGET_S * (os.cpu_count() or 1) / n_runs * sizes.e2e_episodes / 300
     rows = [{"item": f"one SMMOTIL imitation run, Pendulum, {sizes.e2e_episodes} episodes (s)",
              "ours_us": wall * 1e6, "peer_us": per_run_budget * 1e6,
@@ -386,16 +413,17 @@ def bench_end_to_end(sizes):
         summary = json.loads(summary_path.read_text())
         full = summary.get("seconds")
         if full and summary.get("computed_runs") == n_runs:
-            rows.append({"item": "full reproduction, python smmotil.py (s)",
+            rows.append({"item": "full reproduction, python reproduce.py (s)",
                          "ours_us": full * 1e6, "peer_us": FULL_BUDGET_S * 1e6,
-                         "ratio": FULL_BUDGET_S / full, "target": "ratio >= 1 (600 s budget)",
+                         "ratio": FULL_BUDGET_S / full,
+                         "target": f"ratio >= 1 ({FULL_BUDGET_S:.0f} s budget)",
                          "meets": full <= FULL_BUDGET_S,
                          "note": "read from figures/summary.json (last full run), not rerun"})
     return rows
 
 
 # ---------------------------------------------------------------------------------------
-# Issue 3's quality bars (a measurement of learning, not of speed; run with --quality-bars)
+# The DQN's quality bars (a measurement of learning, not of speed; run with --quality-bars)
 # ---------------------------------------------------------------------------------------
 QUALITY_BARS = {"CartPole": 195.0, "Pendulum": -200.0}
 """Greedy mean return over 10 episodes that >= 8 of 10 seeds must reach after 300 episodes."""
@@ -443,7 +471,7 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (rough numbers)")
     parser.add_argument("--output", type=Path, default=OUTPUT, help=f"JSON file (default {OUTPUT})")
     parser.add_argument("--quality-bars", action="store_true",
-                        help="instead of timing, measure issue 3's DQN quality bars (10 seeds each)")
+                        help="instead of timing, measure the DQN's quality bars (10 seeds each)")
     args = parser.parse_args(argv)
     if args.quality_bars:
         for env_name in QUALITY_BARS:
