@@ -12,8 +12,8 @@ Use: ``history, agent = train(env, DQNConfig(seed=0))``, env from envs.py or Gym
 Test: ``python -m pytest -q --doctest-modules test_smmotil.py dqn_numpy.py``
 
 References (numbered as in the README)
-    [1] I. Sebag, S. Cohen, M. P. Deisenroth. On combining expert demonstrations in
-        imitation learning via optimal transport. 2021.
+    [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in
+        Imitation Learning via Optimal Transport. arXiv:2307.10810.
     [7] V. Mnih et al. Playing Atari with deep reinforcement learning. arXiv:1312.5602, 2013.
     [8] V. Mnih et al. Human-level control through deep RL. Nature 518:529-533, 2015.
     [9] D. P. Kingma, J. Ba. Adam: a method for stochastic optimization. ICLR 2015.

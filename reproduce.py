@@ -1518,12 +1518,12 @@ def cli_paths(job, seeds, episodes, settings, runs, results_dir=None, figures_di
     reproduction's default runs), and any other job to its own results/custom-<digest of
     its options>, so that rerunning the same command finds and resumes it.
     """
-    everything = {"figure3": list(RUN_KINDS), "sensitivity": list(SENSITIVITY),
-                  "animations": list(runs), "quick": None}[job]
-    default_seeds = SENSITIVITY_SEEDS if job == "sensitivity" else FULL["seeds"]
-    full_default = (job != "quick" and seeds == default_seeds and episodes == FULL["episodes"]
-                    and list(settings) == (list(ANIMATED) if job == "animations" else
-                                           list(SETTINGS)) and list(runs) == everything)
+    defaults = {  # job -> (seeds, episodes, settings, runs) of its full default version
+        "figure3": (FULL["seeds"], FULL["episodes"], list(SETTINGS), list(RUN_KINDS)),
+        "sensitivity": (SENSITIVITY_SEEDS, FULL["episodes"], list(SETTINGS), list(SENSITIVITY)),
+        "animations": (seeds, FULL["episodes"], list(ANIMATED), list(runs)),  # no seeds, runs
+    }
+    full_default = defaults.get(job) == (seeds, episodes, list(settings), list(runs))
     if results_dir is None:
         if full_default or job == "quick":
             results_dir = RESULTS_DIR / ("full" if full_default else "quick")

@@ -18,7 +18,8 @@ reproduce.py benchmarks.py``.
 References (numbered as in the README)
     [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in Imitation
         Learning via Optimal Transport. arXiv:2307.10810.
-    [2] S. Cohen, A. Kumar, M. P. Deisenroth. Sliced multi-marginal optimal transport. arXiv:2102.07115.
+    [2] S. Cohen, A. Terenin, Y. Pitcan, B. Amos, M. P. Deisenroth, K. S. S. Kumar. Sliced
+        multi-marginal optimal transport. NeurIPS 2021 (arXiv:2102.07115).
     [3] R. Dadashi, L. Hussenot, M. Geist, O. Pietquin. Primal Wasserstein imitation learning. ICLR 2021.
     [4] S. Kolouri, P. Pope, C. Martin, G. Rohde. Sliced Wasserstein auto-encoders. ICLR 2019.
     [5] N. Bonneel, J. Rabin, G. Peyré, H. Pfister. Sliced and Radon Wasserstein barycenters. JMIV 2015.
