@@ -89,7 +89,7 @@ class DQNConfig:
     keep_best: bool = True
     """train returns the best evaluated weights, not the last (a small replay forgets)."""
     dtype: str = "float32"
-    """Floats of networks, Adam and replay: "float32" as PyTorch (SPEED, see benchmarks.py)."""
+    """Floats of networks, Adam and replay: "float32", PyTorch's (and the benchmark peer's)."""
 
     def __post_init__(self):
         _check_config(self)
@@ -105,11 +105,9 @@ class MLP:
     """ReLU multilayer perceptron; its weights are views into one flat parameter vector.
 
     Layer l: z_l = W_l h_{l−1} + b_l, h_l = relu(z_l), the last layer linear. A batch is a
-    stack of rows, so the code reads z = h @ W + b with ``W[l]`` = W_lᵀ of shape
-    (n_{l−1}, n_l) (SPEED: a row batch times a transposed W_l is ~1.3x slower in NumPy);
-    ``b[l]`` (n_l,). They are views into ``params``, ``dW[l]``, ``db[l]`` into ``grad``.
-    ``sizes`` = (n_0, ..., n_L); ``rng`` draws W_l, b_l from U(±1/√n_{l−1}) (PyTorch's
-    nn.Linear default).
+    stack of rows, so ``W[l]`` holds W_lᵀ (n_{l−1}, n_l) and the code reads z = h @ W + b;
+    ``b[l]`` (n_l,); views into ``params``, ``dW[l]``, ``db[l]`` into ``grad``. ``sizes`` =
+    (n_0, ..., n_L); ``rng`` draws W_l, b_l from U(±1/√n_{l−1}) (PyTorch's nn.Linear).
     >>> net = MLP((3, 5, 2), np.random.default_rng(0))
     >>> net.params.size, net.forward(np.zeros((4, 3))).shape
     (32, (4, 2))

@@ -782,6 +782,26 @@ def _writable(folder, name):
         raise ValueError(f"{name} {folder} cannot be written: {err}") from None
 
 
+def _sweep_args(seeds, config, episodes, executor, progress, results_dir, figures_dir):
+    """The checked (seeds, config, results_dir, figures_dir) of a sweep's arguments."""
+    seeds = _check_seeds(seeds)
+    if config is not None and not isinstance(config, ExperimentConfig):
+        raise TypeError(f"config must be an ExperimentConfig or None, got "
+                        f"{type(config).__name__}")
+    config = ExperimentConfig() if config is None else config
+    if episodes is not None:
+        config = dataclasses.replace(config, episodes=_check_int(episodes, "episodes", 1))
+    if executor is not None and not isinstance(executor, concurrent.futures.Executor):
+        raise TypeError(f"executor must be a concurrent.futures.Executor or None, got "
+                        f"{type(executor).__name__}")
+    _check_progress(progress)
+    results_dir = Path(results_dir)
+    figures_dir = results_dir if figures_dir is None else Path(figures_dir)
+    _writable(results_dir, "results_dir")
+    _writable(figures_dir, "figures_dir")
+    return seeds, config, results_dir, figures_dir
+
+
 def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episodes=None,
                    executor=None, results_dir=RESULTS_DIR, figures_dir=None, config=None,
                    expert_sets=None, progress=print):
@@ -828,21 +848,8 @@ def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episod
     """
     settings = _check_names(settings, "settings", SETTINGS)
     methods = _check_names(methods, "methods", RUN_KINDS)
-    seeds = _check_seeds(seeds)
-    if config is not None and not isinstance(config, ExperimentConfig):
-        raise TypeError(f"config must be an ExperimentConfig or None, got "
-                        f"{type(config).__name__}")
-    config = ExperimentConfig() if config is None else config
-    if episodes is not None:
-        config = dataclasses.replace(config, episodes=_check_int(episodes, "episodes", 1))
-    if executor is not None and not isinstance(executor, concurrent.futures.Executor):
-        raise TypeError(f"executor must be a concurrent.futures.Executor or None, got "
-                        f"{type(executor).__name__}")
-    _check_progress(progress)
-    results_dir = Path(results_dir)
-    figures_dir = results_dir if figures_dir is None else Path(figures_dir)
-    _writable(results_dir, "results_dir")
-    _writable(figures_dir, "figures_dir")
+    seeds, config, results_dir, figures_dir = _sweep_args(
+        seeds, config, episodes, executor, progress, results_dir, figures_dir)
     imitation = any(m in METHODS for m in methods)
     with _sweep_lock(results_dir, progress):
         if expert_sets is None and imitation:
@@ -1237,18 +1244,8 @@ def run_sensitivity(settings=tuple(SETTINGS), choices=tuple(SENSITIVITY),
     """
     settings = _check_names(settings, "settings", SETTINGS)
     choices = _check_names(choices, "choices", SENSITIVITY)
-    seeds = _check_seeds(seeds)
-    if config is not None and not isinstance(config, ExperimentConfig):
-        raise TypeError(f"config must be an ExperimentConfig or None, got "
-                        f"{type(config).__name__}")
-    base = ExperimentConfig() if config is None else config
-    if episodes is not None:
-        base = dataclasses.replace(base, episodes=_check_int(episodes, "episodes", 1))
-    _check_progress(progress)
-    results_dir = Path(results_dir)
-    figures_dir = results_dir if figures_dir is None else Path(figures_dir)
-    _writable(results_dir, "results_dir")
-    _writable(figures_dir, "figures_dir")
+    seeds, base, results_dir, figures_dir = _sweep_args(
+        seeds, config, episodes, executor, progress, results_dir, figures_dir)
     configs = {c: dataclasses.replace(base, **SENSITIVITY[c][0]) for c in choices}
     with _sweep_lock(results_dir, progress):
         if expert_sets is None:
