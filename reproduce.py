@@ -1561,19 +1561,13 @@ def _run_cli(args):
             print(format_experts(expert_sets))
             print(f"done in {time.perf_counter() - start:.0f}s")
             return 0
-        if args.sensitivity:
-            study = run_sensitivity(settings, runs, seeds, episodes, executor=ex,
-                                    results_dir=results_dir, figures_dir=figures_dir,
-                                    expert_sets=expert_sets)
-            print(format_sensitivity(study))
-            print(f"done in {time.perf_counter() - start:.0f}s; study: "
-                  f"{results_dir / 'sensitivity.json'}; figure: {figures_dir}")
-            return 0
-        summary = run_experiment(settings, args.methods, seeds, episodes, executor=ex,
-                                 results_dir=results_dir, figures_dir=figures_dir,
-                                 expert_sets=expert_sets)
-    print(format_verdict(summary))
-    print(f"done in {time.perf_counter() - start:.0f}s; summary: {results_dir / 'summary.json'}; "
+        sweep, table, name = ((run_sensitivity, format_sensitivity, "sensitivity.json")
+                              if args.sensitivity else
+                              (run_experiment, format_verdict, "summary.json"))
+        result = sweep(settings, runs, seeds, episodes, executor=ex, results_dir=results_dir,
+                       figures_dir=figures_dir, expert_sets=expert_sets)
+    print(table(result))
+    print(f"done in {time.perf_counter() - start:.0f}s; summary: {results_dir / name}; "
           f"figures: {figures_dir}")
     return 0
 

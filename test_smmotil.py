@@ -1764,7 +1764,8 @@ def test_float32_agent_computes_the_float64_loss_and_gradient_to_float32_precisi
 def test_diverged_weights_raise_floating_point_error():
     agent = dq.DQNAgent(4, 2)
     agent.online.params[:] = np.inf
-    with pytest.raises(FloatingPointError, match="^Q-values are not finite"):
+    with pytest.raises(FloatingPointError, match="^Q-values are not finite"), \
+            np.errstate(invalid="ignore"):  # inf − inf in the matmul is the point here
         agent.greedy_action(np.ones(4))
 
 
