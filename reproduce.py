@@ -634,7 +634,11 @@ def _pool(workers=None):
 
 
 def _end_pool(pool):
-    """Cancel what has not started and end the workers now (not after their runs)."""
+    """Cancel what has not started and end the workers now (not after their runs).
+
+    ProcessPoolExecutor has no public call that ends running workers before Python 3.14
+    (``terminate_workers``), so the worker processes are read from its ``_processes``.
+    """
     processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for p in processes:
