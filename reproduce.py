@@ -1431,7 +1431,7 @@ def make_animations(figures_dir=FIGURES_DIR, settings=ANIMATED, seed=0, config=N
         env = _make_env(env_name, agent_params, config.pendulum_version)
         trajectories = []
         for method in METHODS:
-            history, agent = imitate(method, setting, seed, config, expert_set)
+            _, agent = imitate(method, setting, seed, config, expert_set)
             states, ret = dqn_numpy.rollout(env, agent.greedy_action, seed=config.episodes)
             trajectories.append(states)
             progress(f"{setting} {method}: trained, greedy return {ret:.1f}")
