@@ -1,0 +1,624 @@
+"""Tests of envs.py: agreement with Gymnasium step by step, spaces, seeding, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+import envs
+from envs import CartPole, PAPER_EXPERTS, Pendulum, expert_params, make
+
+# =========================================================================================
+# 2. envs.py
+# =========================================================================================
+_ENV_TOL = 1e-9
+_ENV_GYM_REASON = "gymnasium is the test-only oracle for the physics (pip install gymnasium)"
+# Torques beyond ±2 exercise Gymnasium's actuator clip.
+_ENV_WIDE_TORQUES = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
+
+
+def _env_all_params(name):
+    """Agent plus the ten experts of Table 1 for ``name``, as constructor kwargs."""
+    experts = PAPER_EXPERTS[name]["experts"]
+    out = [dict(PAPER_EXPERTS[name]["agent"])]
+    for varied in experts:
+        out.extend(expert_params(name, varied))
+    return out
+
+
+def _env_ids(params_list):
+    return ["-".join(f"{k}={v}" for k, v in p.items()) for p in params_list]
+
+
+_ENV_PENDULUM_PARAMS = _env_all_params("Pendulum")
+_ENV_CARTPOLE_PARAMS = _env_all_params("CartPole")
+
+
+# ----------------------------------------------------------------------------------------
+# Gymnasium oracles
+# ----------------------------------------------------------------------------------------
+
+def _env_old_gym_pendulum_v0_class():
+    """Gymnasium's PendulumEnv with its step reordered as gym <= 0.20's Pendulum-v0.
+
+    The angle is integrated with the UNCLIPPED speed, then the speed is clipped. Old gym
+    wrote the gravity term as -3g/(2l) sin(θ + π), the same function; it is kept as
+    sin(θ) here because rounding θ + π at large unwrapped θ (a spinning rod) moved
+    rewards by up to 3e-9 over 200 steps (measured at l = 1, m = 1.2), above the 1e-9
+    tolerance, while only the step ORDER is under test.
+    """
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv, angle_normalize
+
+    class _OldGymPendulumV0(PendulumEnv):
+        def step(self, u):
+            th, thdot = self.state
+            g, m, l, dt = self.g, self.m, self.l, self.dt
+            u = np.clip(u, -self.max_torque, self.max_torque)[0]
+            costs = angle_normalize(th) ** 2 + 0.1 * thdot**2 + 0.001 * (u**2)
+            newthdot = thdot + (3 * g / (2 * l) * np.sin(th) + 3.0 / (m * l**2) * u) * dt
+            newth = th + newthdot * dt
+            newthdot = np.clip(newthdot, -self.max_speed, self.max_speed)
+            self.state = np.array([newth, newthdot])
+            return self._get_obs(), -costs, False, False, {}
+
+    return _OldGymPendulumV0
+
+
+def _env_gym_pendulum(gym, length, mass, version):
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+    raw = PendulumEnv() if version == "v1" else _env_old_gym_pendulum_v0_class()()
+    raw.l = length   # PendulumEnv reads l and m on every step: nothing derived to refresh
+    raw.m = mass
+    return gym.wrappers.TimeLimit(raw, max_episode_steps=200)
+
+
+def _env_gym_cartpole(gym, length, masscart):
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+    raw = CartPoleEnv()
+    raw.length = length
+    raw.masscart = masscart
+    # CartPoleEnv caches these in __init__; without this the assignments above are stale
+    raw.total_mass = raw.masspole + raw.masscart
+    raw.polemass_length = raw.masspole * raw.length
+    return gym.wrappers.TimeLimit(raw, max_episode_steps=200)
+
+
+def _env_compare_pendulum_episodes(gym, params, version, n_episodes=4):
+    """Run both pendulums side by side; return (max state error, speed-clip hits,
+    torque-clip hits, max reward error, min reward, steps)."""
+    ours = Pendulum(**params, torques=_ENV_WIDE_TORQUES, version=version)
+    theirs = _env_gym_pendulum(gym, params["length"], params["mass"], version)
+    rng = np.random.default_rng(12345)
+    big = (_ENV_WIDE_TORQUES.index(-3.0), _ENV_WIDE_TORQUES.index(3.0))
+    worst_state = worst_reward = 0.0
+    speed_hits = torque_hits = steps = 0
+    min_reward = 0.0
+    for episode in range(n_episodes):
+        obs, _ = ours.reset(seed=episode)
+        their_obs, _ = theirs.reset(seed=episode)
+        np.testing.assert_array_equal(ours.state, theirs.unwrapped.state)
+        truncated = False
+        while not truncated:
+            if episode % 2:   # bang-bang energy pumping: drives |θ̇| into the ±8 clip
+                action = big[1] if ours.state[1] >= 0 else big[0]
+            else:
+                action = int(rng.integers(len(_ENV_WIDE_TORQUES)))
+            torque_hits += abs(_ENV_WIDE_TORQUES[action]) > 2.0
+            obs, reward, terminated, truncated, _ = ours.step(action)
+            their_obs, their_reward, their_term, their_trunc, _ = theirs.step(
+                np.array([_ENV_WIDE_TORQUES[action]]))
+            assert (terminated, truncated) == (their_term, their_trunc)
+            assert not terminated
+            worst_state = max(worst_state, float(np.max(np.abs(
+                np.array(ours.state) - theirs.unwrapped.state))))
+            worst_reward = max(worst_reward, abs(reward - float(their_reward)))
+            np.testing.assert_allclose(obs, their_obs, atol=1e-6)
+            speed_hits += abs(ours.state[1]) == 8.0
+            min_reward = min(min_reward, reward)
+            steps += 1
+    return worst_state, speed_hits, torque_hits, worst_reward, min_reward, steps
+
+
+def _env_cartpole_policy(state, rng, episode):
+    if episode % 2:   # simple linear controller: long episodes, some reach truncation
+        x, x_dot, theta, theta_dot = state
+        return int(theta + 0.5 * theta_dot + 0.05 * x + 0.1 * x_dot > 0)
+    return int(rng.integers(2))
+
+
+# ----------------------------------------------------------------------------------------
+# Agreement with Gymnasium
+# ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("params", _ENV_PENDULUM_PARAMS, ids=_env_ids(_ENV_PENDULUM_PARAMS))
+def test_pendulum_v1_matches_gymnasium_step_by_step(params):
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    worst, speed_hits, torque_hits, worst_r, min_r, steps = _env_compare_pendulum_episodes(
+        gym, params, "v1")
+    assert steps == 4 * 200
+    assert worst < _ENV_TOL
+    assert worst_r < _ENV_TOL
+    assert speed_hits > 0 and torque_hits > 0
+    assert min_r >= -16.2736044
+
+
+@pytest.mark.parametrize("params", _ENV_PENDULUM_PARAMS, ids=_env_ids(_ENV_PENDULUM_PARAMS))
+def test_pendulum_v0_matches_old_gym_step_order(params):
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    worst, speed_hits, torque_hits, worst_r, _, steps = _env_compare_pendulum_episodes(
+        gym, params, "v0")
+    assert steps == 4 * 200
+    assert worst < _ENV_TOL
+    assert worst_r < _ENV_TOL
+    assert speed_hits > 0 and torque_hits > 0
+
+
+def test_pendulum_v0_and_v1_differ_only_when_speed_clip_is_active():
+    clipped, free = [], []
+    for version in ("v0", "v1"):
+        # short rod, full torque: the speed clip is hit within a few steps
+        env = Pendulum(length=0.3, version=version)
+        env.state = (math.pi, 0.0)
+        clipped.append([env.step(4)[0] for _ in range(50)])
+        # agent rod, no torque, small swing: |θ̇| stays far below 8
+        env = Pendulum(version=version)
+        env.state = (0.5, 0.0)
+        free.append([env.step(2)[0] for _ in range(200)])
+    assert np.max(np.abs(np.array(clipped[0]) - np.array(clipped[1]))) > 0.1
+    assert np.max(np.abs(np.array(free[0]) - np.array(free[1]))) == 0.0
+
+
+@pytest.mark.parametrize("params", _ENV_CARTPOLE_PARAMS, ids=_env_ids(_ENV_CARTPOLE_PARAMS))
+def test_cartpole_matches_gymnasium_step_by_step(params):
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    ours = CartPole(**params)
+    theirs = _env_gym_cartpole(gym, params["length"], params["masscart"])
+    rng = np.random.default_rng(54321)
+    worst = 0.0
+    steps = episode = terminations = 0
+    while steps < 1200:   # many episodes: reset both and continue until enough steps
+        ours.reset(seed=episode)
+        theirs.reset(seed=episode)
+        np.testing.assert_array_equal(ours.state, theirs.unwrapped.state)
+        done = False
+        while not done:
+            action = _env_cartpole_policy(ours.state, rng, episode)
+            obs, reward, terminated, truncated, _ = ours.step(action)
+            their_obs, their_reward, their_term, their_trunc, _ = theirs.step(action)
+            assert (terminated, truncated) == (their_term, their_trunc)
+            assert reward == their_reward == 1.0
+            worst = max(worst, float(np.max(np.abs(
+                np.array(ours.state) - theirs.unwrapped.state))))
+            np.testing.assert_allclose(obs, their_obs, rtol=1e-6, atol=1e-6)
+            done = terminated or truncated
+            terminations += terminated
+            steps += 1
+        episode += 1
+    assert worst < _ENV_TOL
+    assert terminations > 0
+
+
+def test_cartpole_agent_reaches_truncation_in_comparison_with_gymnasium():
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    ours = CartPole()
+    theirs = _env_gym_cartpole(gym, 0.5, 1.0)
+    ours.reset(seed=1)
+    theirs.reset(seed=1)
+    rng = np.random.default_rng(0)
+    flags = []
+    for _ in range(200):
+        action = _env_cartpole_policy(ours.state, rng, episode=1)
+        flags.append((ours.step(action)[2:4], theirs.step(action)[2:4]))
+    assert flags[-1] == ((False, True), (False, True))
+    assert all(a == b for a, b in flags)
+
+
+def test_gymnasium_cartpole_ignores_masscart_assigned_after_construction():
+    pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+    stale = CartPoleEnv()
+    stale.masscart = 0.001   # no recompute of total_mass: Gymnasium's pitfall
+    light, agent = CartPole(masscart=0.001), CartPole(masscart=1.0)
+    start = (0.01, 0.0, 0.02, 0.0)
+    stale.state = np.array(start)
+    light.state = agent.state = start
+    stale_obs, light_obs, agent_obs = stale.step(1)[0], light.step(1)[0], agent.step(1)[0]
+    assert np.max(np.abs(stale_obs - agent_obs)) < 1e-6
+    assert np.max(np.abs(stale_obs - light_obs)) > 1.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 123, 2**31 + 5])
+def test_reset_seed_gives_gymnasium_initial_state(seed):
+    pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+    for ours, theirs in ((Pendulum(), PendulumEnv()), (CartPole(), CartPoleEnv())):
+        ours.reset(seed=seed)
+        theirs.reset(seed=seed)
+        np.testing.assert_array_equal(ours.state, theirs.state)
+        ours.reset()   # unseeded resets continue the same Generator in both
+        theirs.reset()
+        np.testing.assert_array_equal(ours.state, theirs.state)
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_observation_space_bounds_equal_gymnasium(name):
+    pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+    ours = make(name).observation_space
+    theirs = (PendulumEnv() if name == "Pendulum" else CartPoleEnv()).observation_space
+    assert ours.shape == theirs.shape and ours.dtype == np.float64
+    # Gymnasium stores float32 bounds: compare ours rounded to float32, exactly
+    assert np.array_equal(ours.high.astype(np.float32), theirs.high)
+    assert np.array_equal(ours.low.astype(np.float32), theirs.low)
+
+
+def test_discrete_samples_equal_gymnasium_discrete_for_the_same_seed():
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    ours, theirs = envs.Discrete(5), gym.spaces.Discrete(5)
+    ours.seed(42)
+    theirs.seed(42)
+    assert [ours.sample() for _ in range(100)] == [int(theirs.sample()) for _ in range(100)]
+    assert CartPole().action_space.n == gym.make("CartPole-v1").action_space.n == 2
+
+
+# ----------------------------------------------------------------------------------------
+# Spaces
+# ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name, n", [("Pendulum", 5), ("CartPole", 2)])
+def test_action_space_samples_are_valid_and_reproducible_from_a_seed(name, n):
+    env = make(name)
+    env.action_space.seed(7)
+    first = [env.action_space.sample() for _ in range(300)]
+    env.action_space.seed(7)
+    again = [env.action_space.sample() for _ in range(300)]
+    env.action_space.seed(8)
+    other = [env.action_space.sample() for _ in range(300)]
+    assert first == again and first != other
+    assert sorted(set(first)) == list(range(n)) and all(type(a) is int for a in first)
+    env.reset(seed=0)
+    assert env.step(env.action_space.sample())[1] <= 1.0
+
+
+def test_action_space_contains_exactly_the_actions_step_accepts():
+    space = Pendulum().action_space
+    assert [space.contains(a) for a in (0, 4, np.int64(2))] == [True, True, True]
+    assert [space.contains(a) for a in (-1, 5, 1.0, True, "1", None)] == [False] * 6
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_observations_stay_in_observation_space(name):
+    env = make(name)
+    obs, _ = env.reset(seed=0)
+    inside = [env.observation_space.contains(obs)]
+    for t in range(400):   # Pendulum: bang-bang pumps |θ̇| to the ±8 clip
+        action = (4 if obs[2] >= 0 else 0) if name == "Pendulum" else t % 2
+        obs, _, terminated, truncated, _ = env.step(action)
+        inside.append(env.observation_space.contains(obs))
+        if terminated or truncated:
+            obs, _ = env.reset()
+    assert all(inside) and len(inside) == 401
+    high = env.observation_space.high
+    assert not env.observation_space.contains(np.where(np.isfinite(high), high * 1.001, 0.0))
+    assert not env.observation_space.contains(-np.where(np.isfinite(high), high * 1.001, 0.0))
+    assert not env.observation_space.contains(np.zeros(len(high) + 1))
+
+
+def test_box_bounds_are_float64_and_closed():
+    box = envs.Box([0, -1], [1, 2])   # integer bounds become float64
+    assert (box.low.dtype, box.high.dtype, box.dtype, box.shape) == (np.float64,) * 3 + ((2,),)
+    assert box.contains(box.low) and box.contains(box.high) and box.contains([0.5, 0.0])
+    assert not box.contains([0.5, 2.5]) and not box.contains([-0.1, 0.0])
+
+
+def test_discrete_seed_none_and_zero_are_accepted():
+    space = envs.Discrete(3)
+    assert space.seed() is None and space.sample() in range(3)
+    assert space.seed(0) == 0
+    first = [space.sample() for _ in range(20)]
+    space.seed(0)
+    assert [space.sample() for _ in range(20)] == first
+
+
+def test_pendulum_observation_reaches_the_speed_bound_exactly():
+    env = Pendulum(length=0.3)
+    env.state = (math.pi, 0.0)
+    speeds = [env.step(4)[0][2] for _ in range(40)]
+    assert max(speeds) == env.observation_space.high[2] == 8.0
+
+
+def test_n_actions_and_obs_dim_follow_the_spaces():
+    for env, n, dim in ((Pendulum(), 5, 3), (Pendulum(torques=_ENV_WIDE_TORQUES), 7, 3),
+                        (CartPole(), 2, 4)):
+        assert (env.n_actions, env.action_space.n, env.obs_dim) == (n, n, dim)
+        assert env.observation_space.shape == (dim,) and env.observation_space.dtype == float
+
+
+# ----------------------------------------------------------------------------------------
+# Determinism, the masscart = 0.001 expert, shapes, truncation
+# ----------------------------------------------------------------------------------------
+
+def _env_rollout(env, seed, n_steps):
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(n_steps):
+        obs, reward, terminated, truncated, _ = env.step(int(rng.integers(env.n_actions)))
+        out.append(np.append(obs, reward))
+        if terminated or truncated:
+            obs, _ = env.reset()
+            out.append(obs)
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_same_seed_gives_identical_trajectories(name):
+    a = _env_rollout(make(name), 3, 500)
+    b = _env_rollout(make(name), 3, 500)
+    c = _env_rollout(make(name), 4, 500)
+    assert np.array_equal(a, b)
+    assert a.shape != c.shape or np.max(np.abs(a - c)) > 0.0
+
+
+def test_env_generator_is_created_by_reset_and_kept_by_unseeded_resets():
+    env = CartPole()
+    assert env.np_random is None
+    env.reset()
+    rng = env.np_random
+    env.reset()
+    assert env.np_random is rng
+    env.reset(seed=1)
+    assert env.np_random is not rng
+    # the seeded reset drew the 4 start components; the Generator continues after them
+    assert np.array_equal(env.np_random.random(3), np.random.default_rng(1).random(7)[4:])
+
+
+def _env_longest_episode(env, state, depth):
+    """Most steps any action sequence of length <= depth lasts from ``state``
+    (the terminating step counted); exhaustive search."""
+    if depth == 0:
+        return 0
+    best = 0
+    for action in range(env.n_actions):
+        env.state = state
+        _, _, terminated, _, _ = env.step(action)
+        best = max(best, 1 if terminated else 1 + _env_longest_episode(env, env.state,
+                                                                       depth - 1))
+    return best
+
+
+def test_cartpole_masscart_0001_no_sequence_survives_past_step_2():
+    zero = (0.0, 0.0, 0.0, 0.0)
+    assert _env_longest_episode(CartPole(length=0.5, masscart=0.001), zero, depth=8) == 2
+    # the agent's cart survives the whole search depth from the same state
+    assert _env_longest_episode(CartPole(length=0.5, masscart=1.0), zero, depth=8) == 8
+
+
+@pytest.mark.parametrize("name, dim", [("Pendulum", 3), ("CartPole", 4)])
+def test_observations_are_fresh_float64_arrays_of_obs_dim(name, dim):
+    env = make(name)
+    obs, info = env.reset(seed=0)
+    assert (obs.dtype, obs.shape, env.obs_dim, info) == (np.float64, (dim,), dim, {})
+    obs2, reward, terminated, truncated, info = env.step(0)
+    assert (obs2.dtype, obs2.shape, type(reward), type(terminated), type(truncated)) == (
+        np.float64, (dim,), float, bool, bool)
+    before = env.state
+    obs2[:] = 99.0   # the caller owns the array: the env state must not change
+    assert env.state == before
+    assert len(env.state) == (2 if name == "Pendulum" else 4)
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_truncation_at_max_steps(name):
+    env = make(name, max_steps=5)
+    env.reset(seed=0)
+    env.state = (0.0,) * len(env.state)   # CartPole: 5 steps from rest stay inside
+    flags = [env.step(0)[2:4] for _ in range(5)]
+    assert flags == [(False, False)] * 4 + [(False, True)]
+    assert env.elapsed_steps == 5
+    with pytest.raises(RuntimeError, match="truncated at step 5"):
+        env.step(0)
+    env.reset()
+    assert env.elapsed_steps == 0 and env.step(0)[3] is False
+
+
+def test_cartpole_termination_is_strict_at_both_thresholds():
+    env = CartPole()
+    x_max, theta_max = env.x_threshold, env.theta_threshold_radians
+    assert (x_max, theta_max) == (2.4, 12 * 2 * math.pi / 360)
+    flags = []
+    for start in [(x_max, 0.0, 0.0, 0.0), (-x_max, 0.0, 0.0, 0.0), (0.0, 0.0, theta_max, 0.0),
+                  (0.0, 0.0, -theta_max, 0.0), (x_max + 1e-12, 0.0, 0.0, 0.0),
+                  (0.0, 0.0, -theta_max - 1e-12, 0.0)]:
+        env.state = start   # zero velocities: the step leaves x and θ exactly in place
+        flags.append(env.step(0)[2])
+    assert flags == [False, False, False, False, True, True]
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_one_step_episode_is_allowed(name):
+    env = make(name, max_steps=1)
+    env.state = (0.0,) * len(env.STATE_NAMES)
+    assert env.step(0)[3] is True and env.max_steps == 1
+
+
+def test_defaults_are_the_agents_and_gymnasiums_parameters():
+    assert repr(Pendulum()) == ("Pendulum(length=1.0, mass=1.0, gravity=10.0, torques=(-2.0, "
+                                "-1.0, 0.0, 1.0, 2.0), max_steps=200, version='v1')")
+    assert repr(CartPole()) == ("CartPole(length=0.5, masscart=1.0, masspole=0.1, "
+                                "gravity=9.8, max_steps=200)")
+
+
+def test_cartpole_step_after_termination_raises_until_reset():
+    env = CartPole(masscart=0.001)
+    env.state = (0.0, 0.0, 0.0, 0.0)
+    assert [env.step(1)[2] for _ in range(2)] == [False, True]
+    with pytest.raises(RuntimeError, match="terminated at step 2"):
+        env.step(1)
+    env.reset(seed=0)
+    assert env.step(1)[3] is False
+
+
+def test_step_before_reset_raises():
+    for env in (Pendulum(), CartPole()):
+        with pytest.raises(RuntimeError, match=r"^step\(action=0\) called before reset\(\); "):
+            env.step(0)
+        assert env.elapsed_steps == 0 and env.state is None
+
+
+def test_numpy_integer_actions_equal_int_actions():
+    a, b = Pendulum(), Pendulum()
+    a.state = b.state = (1.0, 0.5)
+    obs_a, r_a = a.step(np.int64(3))[:2]
+    obs_b, r_b = b.step(3)[:2]
+    assert np.array_equal(obs_a, obs_b) and r_a == r_b
+
+
+def test_rejected_action_does_not_advance_the_episode():
+    env = CartPole()
+    env.reset(seed=0)
+    before = env.state
+    for action in (2, 1.0, True):
+        with pytest.raises((TypeError, ValueError)):
+            env.step(action)
+    assert env.elapsed_steps == 0 and env.state == before
+
+
+def test_state_assignment_accepts_arrays_as_plain_floats():
+    env = CartPole()
+    env.state = np.array([0.0, 1.0, 0.0, 0.0])
+    assert env.state == (0.0, 1.0, 0.0, 0.0) and type(env.state[1]) is float
+
+
+def test_derived_quantities_follow_parameters():
+    env = CartPole(length=1.2, masscart=5.0, masspole=0.2)
+    assert abs(env.total_mass - 5.2) < 1e-15 and abs(env.polemass_length - 0.24) < 1e-15
+    pend = Pendulum(length=0.5, mass=2.0, gravity=10.0)
+    assert abs(pend.torque_coefficient - 6.0) < 1e-15
+    assert abs(pend.gravity_coefficient - 30.0) < 1e-15
+
+
+def test_repr_lists_every_constructor_parameter():
+    assert repr(Pendulum(length=0.5, max_steps=7, version="v0")) == (
+        "Pendulum(length=0.5, mass=1.0, gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, 2.0), "
+        "max_steps=7, version='v0')")
+
+
+def test_paper_experts_table_is_table_1():
+    assert {k: {kk: dict(vv) for kk, vv in v.items()} for k, v in PAPER_EXPERTS.items()} == {
+        "Pendulum": {"agent": {"length": 1.0, "mass": 1.0},
+                     "experts": {"length": (0.3, 0.5, 1.2, 1.5, 1.7),
+                                 "mass": (0.1, 0.6, 1.2, 1.8, 2.0)}},
+        "CartPole": {"agent": {"length": 0.5, "masscart": 1.0},
+                     "experts": {"length": (0.1, 0.3, 1.2, 1.5, 2.0),
+                                 "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}},
+    }
+    assert expert_params("CartPole", "masscart")[0] == {"length": 0.5, "masscart": 0.001}
+    assert len(_ENV_PENDULUM_PARAMS) == len(_ENV_CARTPOLE_PARAMS) == 11
+    with pytest.raises(TypeError):
+        PAPER_EXPERTS["Pendulum"]["agent"]["length"] = 2.0
+
+
+# ----------------------------------------------------------------------------------------
+# Bad input: one table (call, exception, message regex)
+# ----------------------------------------------------------------------------------------
+
+def _env_call(f, *args, **kwargs):
+    """``f(*args, **kwargs)`` deferred to the test (a row of the bad-input table)."""
+    return lambda: f(*args, **kwargs)
+
+
+def _env_started(name):
+    env = make(name)
+    env.reset(seed=0)
+    return env
+
+
+_ENV_BAD_NUMBERS = [(0.0, ValueError), (-1.0, ValueError), (float("nan"), ValueError),
+                    (float("inf"), ValueError), ("1.0", TypeError), (True, TypeError),
+                    (None, TypeError)]
+_ENV_PHYSICAL = [("Pendulum", "length", "rod length in m"),
+                 ("Pendulum", "mass", "rod mass in kg"), ("Pendulum", "gravity", r"m/s\^2"),
+                 ("CartPole", "length", "HALF pole length in m"),
+                 ("CartPole", "masscart", "cart mass in kg"),
+                 ("CartPole", "masspole", "pole mass in kg"), ("CartPole", "gravity", r"m/s\^2")]
+_ENV_BAD_ACTIONS = [(1.0, TypeError), (True, TypeError), (np.bool_(False), TypeError),
+                    (np.float64(1.0), TypeError), ("1", TypeError), (None, TypeError),
+                    (-1, ValueError), (5, ValueError), (np.int64(7), ValueError)]
+_ENV_BAD_STATES = [((1.0,), ValueError, "got 1 values"), ((1.0, 2.0, 3.0), ValueError, "got 3"),
+                   ((float("nan"), 0.0), ValueError, "theta=nan"),
+                   ((0.0, float("inf")), ValueError, "theta_dot=inf"),
+                   (("a", 0.0), TypeError, "theta='a' of type str"),
+                   ((True, 0.0), TypeError, "theta=True of type bool"),
+                   ("ab", TypeError, "got 'ab' of type str"), (None, TypeError, "got None"),
+                   (3.0, TypeError, "got 3.0 of type float"),
+                   (np.array([0.0, 0.0, np.nan]), ValueError, "got 3 values")]
+_ENV_BAD = (
+    [pytest.param(_env_call(make, name, **{arg: value}), error,
+                  rf"^{arg} must be a finite positive number \({unit}\), got {value!r}"
+                  + (f" of type {type(value).__name__}" if error is TypeError else "$"),
+                  id=f"{name}-{arg}={value!r}")
+     for name, arg, unit in _ENV_PHYSICAL for value, error in _ENV_BAD_NUMBERS]
+    + [pytest.param(_env_call(cls, max_steps=value), error,
+                    rf"^max_steps must be an integer >= 1, got {value!r}"
+                    + (f" of type {type(value).__name__}" if error is TypeError else "$"),
+                    id=f"{cls.__name__}-max_steps={value!r}")
+       for cls in (Pendulum, CartPole)
+       for value, error in [(0, ValueError), (-3, ValueError), (1.5, TypeError),
+                            (200.0, TypeError), (True, TypeError)]]
+    + [pytest.param(_env_call(Pendulum, torques=value), error, regex, id=f"torques={value!r}")
+       for value, error, regex in [((), ValueError, "non-empty .*got 0 values"),
+                                   ("abc", TypeError, "torques must be"),
+                                   ((1.0, "2"), TypeError, r"torques\[1\]='2'"),
+                                   ((0.0, float("nan")), ValueError, r"torques\[1\]=nan"),
+                                   ((True, 1.0), TypeError, r"torques\[0\]=True"),
+                                   (2.0, TypeError, "torques must be .*got 2.0 of type float")]]
+    + [pytest.param(_env_call(Pendulum, version=value), ValueError,
+                    rf"^version must be one of .*got {value!r}", id=f"version={value!r}")
+       for value in ["v2", "V1", 1, None]]
+    + [pytest.param(_env_call(make, value), ValueError, rf"^name must be one of .*got {value!r}",
+                    id=f"make-name={value!r}") for value in ["Acrobot", "pendulum", None]]
+    + [pytest.param(_env_call(expert_params, *args), ValueError, regex, id=f"expert_params{args}")
+       for args, regex in [(("Acrobot", "length"), "^name must be one of"),
+                           (("Pendulum", "masscart"), "^varied must be one of"),
+                           (("CartPole", None), "^varied must be one of")]]
+    + [pytest.param(_env_call(_env_started(name).step, value), error,
+                    rf"^action must be an integer in range\({n}\), got "
+                    + (f".* of type {type(value).__name__}$" if error is TypeError else ""),
+                    id=f"{name}-action={value!r}")
+       for name, n in [("Pendulum", 5), ("CartPole", 2)] for value, error in _ENV_BAD_ACTIONS]
+    + [pytest.param(_env_call(setattr, Pendulum(), "state", value), error,
+                    rf"^Pendulum\.state must be a length-2 .*{regex}", id=f"state={value!r}")
+       for value, error, regex in _ENV_BAD_STATES[:-1]]
+    + [pytest.param(_env_call(setattr, CartPole(), "state", _ENV_BAD_STATES[-1][0]), ValueError,
+                    r"^CartPole\.state must be a length-4 .*got 3 values", id="cartpole-state")]
+    + [pytest.param(_env_call(call, seed=value), error,
+                    rf"^seed must be an integer >= 0, got {value!r}"
+                    + (f" of type {type(value).__name__}" if error is TypeError else "$"),
+                    id=f"{what}-seed={value!r}")
+       for what, call in [("reset", CartPole().reset), ("space", envs.Discrete(2).seed)]
+       for value, error in [(-1, ValueError), (1.5, TypeError), (True, TypeError),
+                            ("0", TypeError)]]
+    + [pytest.param(_env_call(setattr, make(name), arg, 2.0), AttributeError,
+                    rf"^{name}\.{arg} is read-only", id=f"{name}.{arg}=2.0")
+       for name, arg in [("Pendulum", "length"), ("Pendulum", "mass"), ("Pendulum", "torques"),
+                         ("Pendulum", "max_steps"), ("CartPole", "length"),
+                         ("CartPole", "masscart"), ("CartPole", "gravity")]]
+)
+
+
+@pytest.mark.parametrize("call, error, regex", _ENV_BAD)
+def test_envs_bad_input_raises_naming_the_argument(call, error, regex):
+    with pytest.raises(error, match=regex):
+        call()
+
+
+def test_refused_parameter_assignment_keeps_the_parameter():
+    env = CartPole()
+    with pytest.raises(AttributeError):
+        env.length = 2.0
+    assert env.length == 0.5 and env.polemass_length == 0.05
+
+
