@@ -13,9 +13,11 @@ Paper map
 Notation: θ angle from upright (rad), θ̇ its rate (rad/s), u torque (N m), F force (N), x cart
 position (m), l length (m; CartPole: HALF the pole), m, m_c, m_p masses (kg), g (m/s²).
 
-Use as Gymnasium: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then
-``obs, reward, terminated, truncated, info = env.step(env.action_space.sample())``.
-Test: ``python -m pytest -q --doctest-modules test_smmotil.py envs.py``.
+Use: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then
+``obs, reward, terminated, truncated, info = env.step(env.action_space.sample())``. With
+Gymnasium installed, ``gymnasium.make("envs:smmotil/CartPole-v1", length=1.2)`` builds a
+real ``gymnasium.Env`` (ids in ``GYMNASIUM_IDS``); importing this file never imports Gymnasium.
+Test: ``python -m pytest test_envs.py``.
 
 References (numbered as in the README): [1] Sebag, Cohen, Deisenroth, On combining expert
 demonstrations in imitation learning via optimal transport, arXiv:2307.10810. [12] Brockman
@@ -26,23 +28,21 @@ et al., OpenAI Gym, arXiv:1606.01540. [13] Towers et al., Gymnasium, arXiv:2407.
 import math
 import numbers
 import operator
-from types import MappingProxyType
+import sys
 
 import numpy as np
 
 PENDULUM_VERSIONS = ("v0", "v1")
 """Pendulum integrator orders: "v0" of gym <= 0.20 [12] (the paper's), "v1" of Gymnasium [13]."""
 
-PAPER_EXPERTS = MappingProxyType({
-    "Pendulum": MappingProxyType({
-        "agent": MappingProxyType({"length": 1.0, "mass": 1.0}),
-        "experts": MappingProxyType({"length": (0.3, 0.5, 1.2, 1.5, 1.7),
-                                     "mass": (0.1, 0.6, 1.2, 1.8, 2.0)})}),
-    "CartPole": MappingProxyType({
-        "agent": MappingProxyType({"length": 0.5, "masscart": 1.0}),
-        "experts": MappingProxyType({"length": (0.1, 0.3, 1.2, 1.5, 2.0),
-                                     "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)})}),
-})
+PAPER_EXPERTS = {
+    "Pendulum": {"agent": {"length": 1.0, "mass": 1.0},
+                 "experts": {"length": (0.3, 0.5, 1.2, 1.5, 1.7),
+                             "mass": (0.1, 0.6, 1.2, 1.8, 2.0)}},
+    "CartPole": {"agent": {"length": 0.5, "masscart": 1.0},
+                 "experts": {"length": (0.1, 0.3, 1.2, 1.5, 2.0),
+                             "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}},
+}
 """Paper Table 1: agent parameters and five expert values per varied parameter (see
 ``expert_params``); CartPole ``length`` is the HALF pole length, ``masscart`` the cart's."""
 
@@ -53,23 +53,22 @@ def _is_real(value):
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def _positive_finite(name, value, unit):
-    """Return ``float(value)`` after checking it is a finite number > 0."""
+def _finite(name, value, minimum, what):
+    """Return ``float(value)`` after checking it is a finite number > ``minimum`` (None: any)."""
     if not _is_real(value):
-        raise TypeError(f"{name} must be a finite positive number ({unit}), "
-                        f"got {value!r} of type {type(value).__name__}")
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite positive number ({unit}), got {value!r}")
+        raise TypeError(f"{name} must be {what}, got {value!r} of type {type(value).__name__}")
+    if not math.isfinite(value) or (minimum is not None and value <= minimum):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
     return float(value)
 
 
-def _integer(name, value, low):
-    """Return ``int(value)`` after checking it is an integer >= ``low`` (bools rejected)."""
+def _check_int(name, value, minimum):
+    """Return ``int(value)`` after checking it is an integer >= ``minimum`` (bools refused)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer >= {low}, "
+        raise TypeError(f"{name} must be an integer >= {minimum}, "
                         f"got {value!r} of type {type(value).__name__}")
-    if value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
@@ -83,134 +82,219 @@ def _finite_floats(name, value, labels=None):
     labels = labels or [f"{name}[{i}]" for i in range(len(items))]
     if len(items) != len(labels) or not items:
         raise ValueError(f"{what}, got {len(items)} values: {value!r}")
-    for label, item in zip(labels, items):
-        if not _is_real(item):
-            raise TypeError(f"{what}, got {label}={item!r} of type {type(item).__name__}")
-        if not math.isfinite(item):
-            raise ValueError(f"{what}, got {label}={item!r}")
-    return tuple(float(item) for item in items)
+    return tuple(_finite(label, item, None, what) for label, item in zip(labels, items))
 
 
-def _checked_action(action, n):
-    """``action`` as an int in ``range(n)``; bools and floats (``1.0``) are rejected."""
-    try:
-        index = operator.index(action)      # Python's integer test (np.bool_ fails it)
-    except TypeError:
-        index = None
-    if index is None or isinstance(action, bool):
-        raise TypeError(f"action must be an integer in range({n}), "
+def _checked_action(action, n, start=0):
+    """``action`` as an int in ``range(start, start + n)``, by Gymnasium's ``Discrete.contains``
+    rule: a Python int (``True`` is 1, as in Python), a NumPy integer scalar or 0-d array."""
+    integer = isinstance(action, int) or (isinstance(action, (np.generic, np.ndarray))
+                                          and action.shape == ()
+                                          and np.issubdtype(action.dtype, np.integer))
+    if not integer:
+        raise TypeError(f"action must be an integer in {range(start, start + n)}, "
                         f"got {action!r} of type {type(action).__name__}")
-    if not 0 <= index < n:
-        raise ValueError(f"action must be an integer in range({n}), got {action!r}")
-    return index
+    if not start <= action < start + n:
+        raise ValueError(f"action must be an integer in {range(start, start + n)}, "
+                         f"got {action!r}")
+    return operator.index(action)
+
+
+def _generator(seed):
+    """``(np.random.default_rng(seed), seed)``; ``seed=None`` takes an OS-entropy seed and
+    returns it, as Gymnasium's ``seeding.np_random`` does."""
+    sequence = np.random.SeedSequence(None if seed is None else _check_int("seed", seed, 0))
+    return np.random.Generator(np.random.PCG64(sequence)), sequence.entropy
 
 
 # ---- Spaces: numpy-only versions of Gymnasium's Discrete and Box ----
-class Discrete:
-    """The actions {0, 1, ..., n-1}, as Gymnasium's ``spaces.Discrete(n)``. ``sample`` draws
-    from the space's own Generator: OS entropy until ``seed(seed)``, then Gymnasium's samples
-    for that seed (``env.reset(seed=...)`` does not seed it, as in Gymnasium).
+class _Space:
+    """What both spaces share: their own Generator for ``sample``, re-seeded by ``seed``."""
 
-    >>> space = Discrete(5)
-    >>> space.seed(0), [space.sample() for _ in range(6)], space.contains(5)
-    (0, [4, 3, 2, 1, 1, 0], False)
-    """
-
-    def __init__(self, n):
-        self.n, self.np_random = n, np.random.default_rng()
+    def __init__(self, shape, dtype):
+        self.shape, self.dtype = shape, np.dtype(dtype)
+        self.np_random = _generator(None)[0]
 
     def seed(self, seed=None):
-        """Re-seed ``sample`` with ``np.random.default_rng(seed)``; return ``seed``."""
-        self.np_random = np.random.default_rng(None if seed is None else _integer("seed", seed, 0))
-        return seed
+        """Re-seed ``sample`` with ``np.random.default_rng(seed)``; return the seed used (for
+        None, one drawn from OS entropy). ``env.reset(seed=...)`` does not seed a space."""
+        self.np_random, used = _generator(seed)
+        return used
+
+
+class Discrete(_Space):
+    """The actions {start, ..., start + n - 1}, as Gymnasium's ``spaces.Discrete(n, start=0)``;
+    ``sample`` gives Gymnasium's samples for the same ``seed``, as Python ints.
+
+    >>> space = Discrete(5)
+    >>> space.seed(0), [space.sample() for _ in range(6)], space.contains(5), space
+    (0, [4, 3, 2, 1, 1, 0], False, Discrete(5))
+    """
+
+    def __init__(self, n, start=0):
+        self.n, self.start = _check_int("n", n, 1), _check_int("start", start, -sys.maxsize)
+        super().__init__((), np.int64)
 
     def sample(self):
-        """A uniformly drawn action in ``range(n)``, as a Python int."""
-        return int(self.np_random.integers(self.n))
+        """A uniformly drawn element, as a Python int."""
+        return self.start + int(self.np_random.integers(self.n))
 
     def contains(self, x):
-        """True if ``step`` accepts ``x`` (a Python or NumPy integer in ``range(n)``)."""
+        """True if ``x`` is an integer (``step``'s rule: ``True`` counts as 1) in the space."""
         try:
-            _checked_action(x, self.n)
+            _checked_action(x, self.n, self.start)
         except (TypeError, ValueError):
             return False
         return True
 
+    def __eq__(self, other):
+        return isinstance(other, Discrete) and (self.n, self.start) == (other.n, other.start)
 
-class Box:
-    """The box ``low <= x <= high`` of float64 vectors, as Gymnasium's ``spaces.Box`` (whose
-    classic-control observations are float32 with the same bounds); no ``sample``."""
+    def __repr__(self):
+        start = f", start={self.start}" if self.start else ""
+        return f"Discrete({self.n}{start})"
+
+
+class Box(_Space):
+    """The box ``low <= x <= high`` of float64 vectors, as Gymnasium's ``spaces.Box`` with
+    ``dtype=np.float64`` (classic-control observations are float32 there, same bounds).
+    ``sample`` draws as Gymnasium's: uniform on [low, high], exponential from a finite bound,
+    normal where both are infinite; the same numbers for the same ``seed``.
+
+    >>> box = Box([-1.0, -math.inf], [1.0, math.inf])
+    >>> box.shape, box.contains([0.5, -1e9]), box.contains([2.0, 0.0]), box == Box([-1, 0], [1, 0])
+    ((2,), True, False, False)
+    """
 
     def __init__(self, low, high):
         self.low, self.high = np.array(low, dtype=float), np.array(high, dtype=float)
-        self.shape, self.dtype = self.high.shape, self.high.dtype
+        if self.low.ndim != 1 or self.low.shape != self.high.shape or not np.all(
+                self.low <= self.high):
+            raise ValueError(f"low and high must be vectors of one length with low <= high, "
+                             f"got low={low!r}, high={high!r}")
+        super().__init__(self.high.shape, np.float64)
+
+    def sample(self):
+        """A float64 vector drawn in the box (see the class docstring)."""
+        below, above = np.isfinite(self.low), np.isfinite(self.high)
+        x = np.empty(self.shape)
+        x[~below & ~above] = self.np_random.normal(size=np.sum(~below & ~above))
+        x[below & ~above] = self.np_random.exponential(size=np.sum(below & ~above)) + \
+            self.low[below & ~above]
+        x[~below & above] = self.high[~below & above] - \
+            self.np_random.exponential(size=np.sum(~below & above))
+        x[below & above] = self.np_random.uniform(self.low[below & above],
+                                                  self.high[below & above])
+        return x
 
     def contains(self, x):
-        """True if ``x`` has this shape and lies in the box."""
-        x = np.asarray(x)
-        return x.shape == self.shape and bool(np.all((self.low <= x) & (x <= self.high)))
+        """True if ``x`` (cast to float64 if not an array) has this shape and lies in the box."""
+        try:
+            x = np.asarray(x, dtype=self.dtype) if not isinstance(x, np.ndarray) else x
+        except (TypeError, ValueError):
+            return False
+        return bool(np.can_cast(x.dtype, self.dtype) and x.shape == self.shape
+                    and np.all(self.low <= x) and np.all(x <= self.high))
+
+    def __eq__(self, other):
+        return (isinstance(other, Box) and self.shape == other.shape
+                and np.array_equal(self.low, other.low) and np.array_equal(self.high, other.high))
+
+    def __repr__(self):
+        return f"Box({self.low}, {self.high}, {self.shape}, {self.dtype})"
 
 
-# ---- Shared by both tasks: clip, read-only parameters, episode bookkeeping ----
 def _clip(x, low, high):
     """``np.clip(x, low, high)`` for one Python float."""
     return low if x < low else high if x > high else x
 
 
-def _parameter(name, doc):
-    """Read-only attribute over ``_name``: parameters are fixed once the env is built."""
-    def refuse(self, value):
-        cls = type(self).__name__
-        raise AttributeError(f"{cls}.{name} is read-only (tried to assign {value!r}); "
-                             f"construct a new env, e.g. make({cls!r}, {name}={value!r})")
-    return property(operator.attrgetter("_" + name), refuse, doc=doc)
+def _reset_bounds(options, defaults):
+    """``defaults`` (option name -> float) with the entries of ``options`` (None or a dict of
+    finite numbers under those names only) put in their place."""
+    if options is None:
+        return dict(defaults)
+    if not isinstance(options, dict):
+        raise TypeError(f"options must be None or a dict with keys from {tuple(defaults)}, "
+                        f"got {options!r} of type {type(options).__name__}")
+    unknown = [key for key in options if key not in defaults]
+    if unknown:
+        raise ValueError(f"options must have keys from {tuple(defaults)}, got {unknown!r}")
+    return {key: _finite(f"options[{key!r}]", options.get(key, default), None, "a finite number")
+            for key, default in defaults.items()}
 
 
+# ---- Shared by both tasks: Gymnasium's Env API around a subclass's physics ----
 class _Env:
-    """Seeding, step counter, truncation and end-of-episode guard. A subclass gives the
-    physics: ``_transition(state, action) -> (state, reward, terminated)``, ``_observe``."""
+    """Seeding, step counter, truncation, end-of-episode guard and rendering. A subclass gives
+    the physics, ``_transition(state, action) -> (state, reward, terminated)`` and
+    ``_observe(state)``, the start box ``_start_box(options) -> (low, high)`` and ``draw``."""
 
-    max_steps = _parameter("max_steps", "Truncation horizon (steps).")
-    elapsed_steps = property(operator.attrgetter("_elapsed"), doc="Steps in this episode.")
-    np_random = property(operator.attrgetter("_rng"), doc="The env's own Generator or None.")
-    n_actions = property(operator.attrgetter("action_space.n"), doc="``action_space.n``.")
-    obs_dim = property(lambda self: self.observation_space.shape[0], doc="Observation length.")
+    spec = None                     # gymnasium.make sets the EnvSpec it built this env from
+    frame_size = (600, 400)         # render("rgb_array") frame width and height (pixels)
 
-    def __init__(self, **params):
-        self._parameters = tuple(params)         # constructor order, for repr
-        for name, value in params.items():
-            setattr(self, "_" + name, value)
-        self._rng = None                         # created on the first reset, as in Gymnasium
+    def __init__(self, max_steps, render_mode):
+        self._max_steps = None if max_steps is None else _check_int("max_steps", max_steps, 1)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._np_random = self._np_random_seed = None   # made on first use, as in Gymnasium
         self._state, self._elapsed, self._ended = None, 0, "before reset()"
+        self._figure = self._pose = None                # render's figure, made on first use
+
+    max_steps = property(lambda self: self._max_steps,
+                         doc="Truncation horizon (steps); None: never (TimeLimit's job).")
+    elapsed_steps = property(lambda self: self._elapsed, doc="Steps taken in this episode.")
+    n_actions = property(lambda self: int(self.action_space.n), doc="``action_space.n``.")
+    obs_dim = property(lambda self: self.observation_space.shape[0], doc="Observation length.")
+    unwrapped = property(lambda self: self, doc="The env itself, under any wrappers.")
+
+    @property
+    def np_random(self):
+        """The env's Generator, seeded by ``reset(seed=...)`` (OS entropy until then)."""
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = _generator(None)
+        return self._np_random
+
+    @np_random.setter
+    def np_random(self, value):
+        if not isinstance(value, np.random.Generator):
+            raise TypeError(f"np_random must be a numpy.random.Generator, got {value!r}")
+        self._np_random, self._np_random_seed = value, -1    # -1: seed unknown, as Gymnasium
+
+    def reset(self, *, seed=None, options=None):
+        """Start an episode from ``state ~ U(low, high)``; return ``(obs, {})``. An int ``seed``
+        re-seeds the env's Generator as Gymnasium's reset does, None continues it; ``options``
+        move the start box as in Gymnasium (see the class docstring)."""
+        low, high = self._start_box(options)
+        if seed is not None:        # np.random.default_rng(seed) is what Gymnasium builds
+            self._np_random, self._np_random_seed = _generator(seed)
+        draw = self.np_random.uniform(low, high, size=len(self.STATE_NAMES))
+        self._start(tuple(draw.tolist()))
+        return self._observe(self._state), {}
 
     def _start(self, state):
         self._state, self._elapsed, self._ended = state, 0, None   # None: episode running
-
-    def reset(self, seed=None):
-        """Start from ``state ~ U(-RESET_HIGH, RESET_HIGH)``, return ``(obs, {})``; an int ``seed``
-        re-seeds the env's Generator as Gymnasium's reset does, None continues it."""
-        if seed is not None:        # np.random.default_rng(seed) is what Gymnasium builds
-            self._rng = np.random.default_rng(_integer("seed", seed, 0))
-        elif self._rng is None:
-            self._rng = np.random.default_rng()
-        draw = self._rng.uniform(-self.RESET_HIGH, self.RESET_HIGH, size=len(self.STATE_NAMES))
-        self._start(tuple(draw.tolist()))
-        return self._observe(self._state), {}
+        if self.render_mode == "human":
+            self.render()
 
     def step(self, action):
         """One time step: ``(obs, reward, terminated, truncated, info)``; ``truncated`` on step
         ``max_steps`` (Gymnasium's TimeLimit). After either flag, ``step`` raises RuntimeError
         (Gymnasium only warns) until ``reset`` or a ``state`` assignment."""
-        action = _checked_action(action, self.action_space.n)
+        action = _checked_action(action, self.n_actions)
         if self._ended is not None:
             raise RuntimeError(f"step(action={action!r}) called {self._ended}; call "
                                f"reset(seed=...) or assign env.state to start an episode")
         self._state, reward, terminated = self._transition(self._state, action)
         self._elapsed += 1
-        truncated = self._elapsed >= self._max_steps
+        truncated = self._max_steps is not None and self._elapsed >= self._max_steps
         if terminated or truncated:
             how = "terminated" if terminated else "truncated"
             self._ended = f"after the episode ended ({how} at step {self._elapsed})"
+        if self.render_mode == "human":
+            self.render()
         return self._observe(self._state), reward, terminated, truncated, {}
 
     @property
@@ -222,8 +306,50 @@ class _Env:
     def state(self, value):
         self._start(_finite_floats(f"{type(self).__name__}.state", value, self.STATE_NAMES))
 
+    def render(self):
+        """Draw the current state with ``draw``: for ``render_mode="rgb_array"`` return it as an
+        (H, W, 3) uint8 frame, (W, H) = ``frame_size``; for "human" show it in a matplotlib
+        window for 1 / ``metadata["render_fps"]`` s and return None."""
+        if self.render_mode is None:
+            raise RuntimeError(f"render() needs render_mode in {self.metadata['render_modes']} "
+                               f"at construction, got render_mode=None")
+        if self._state is None:
+            raise RuntimeError("render() called before reset(); call reset(seed=...) first")
+        if self._figure is None:
+            size = (self.frame_size[0] / 100, self.frame_size[1] / 100)   # inches at 100 dpi
+            if self.render_mode == "human":
+                import matplotlib.pyplot as plt
+                self._figure = plt.figure(figsize=size, dpi=100)
+            else:
+                from matplotlib.backends.backend_agg import FigureCanvasAgg
+                from matplotlib.figure import Figure
+                self._figure = FigureCanvasAgg(Figure(figsize=size, dpi=100)).figure
+            self._pose = self.draw(self._figure.add_axes((0.0, 0.0, 1.0, 1.0)))
+        self._pose(self._observe(self._state))
+        if self.render_mode == "human":
+            import matplotlib.pyplot as plt
+            plt.pause(1.0 / self.metadata["render_fps"])
+            return None
+        self._figure.canvas.draw()
+        return np.array(self._figure.canvas.buffer_rgba())[:, :, :3]
+
+    def close(self):
+        """Close the render window or figure, if any; safe to call again."""
+        if self._figure is not None and self.render_mode == "human":
+            import matplotlib.pyplot as plt
+            plt.close(self._figure)
+        self._figure = self._pose = None
+
+    @staticmethod
+    def _frame(ax, xlim, ylim):
+        """Axes ``ax`` as a blank scene in metres: equal scales, no ticks or frame."""
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+
     def __repr__(self):
-        args = ", ".join(f"{name}={getattr(self, name)!r}" for name in self._parameters)
+        args = ", ".join(f"{name}={getattr(self, name)!r}" for name in self.PARAMETERS)
         return f"{type(self).__name__}({args})"
 
 
@@ -250,48 +376,55 @@ class Pendulum(_Env):
     θ̇' = clip(θ̇*, -8, 8). They differ only where the clip acts (short, light experts).
     Reward: -(wrap(θ)² + 0.1 θ̇² + 0.001 u²) on the PRE-step state, wrap(θ) = ((θ + π) mod
     2π) - π (floored), in [-(π² + 6.4 + 0.004), 0] = [-16.2736044, 0].
-    Start: θ ~ U(-π, π), θ̇ ~ U(-1, 1). End: never terminated; truncated at ``max_steps``.
+    Start: θ ~ U(-x_init, x_init), θ̇ ~ U(-y_init, y_init), by default x_init = π, y_init = 1;
+    ``reset(options={"x_init": ..., "y_init": ...})`` sets either, as in Gymnasium.
+    End: never terminated; truncated at ``max_steps``.
 
     Parameters (read-only; ``gravity_coefficient``, ``torque_coefficient`` follow them)
         length, mass : float, default 1.0 -- rod length l (m) and mass m (kg). Paper:
             experts l = 0.3, 0.5, 1.2, 1.5, 1.7 or m = 0.1, 0.6, 1.2, 1.8, 2.0.
         gravity : float, default 10.0 -- g (m/s²); Gymnasium's 10.0, not 9.81.
         torques : sequence of float, default (-2.0, -1.0, 0.0, 1.0, 2.0) -- N m per action.
-        max_steps : int, default 200 -- truncation horizon (paper Table 2: 200).
+        max_steps : int or None, default 200 -- truncation horizon (paper Table 2: 200).
         version : {"v1", "v0"}, default "v1" -- integrator order, see Dynamics.
+        render_mode : {None, "rgb_array", "human"} -- what ``render`` does.
 
     >>> env = Pendulum(length=0.5, version="v0")
-    >>> env.reset(seed=0)[0].shape, env.action_space.n, env.observation_space.high.tolist()
-    ((3,), 5, [1.0, 1.0, 8.0])
+    >>> env.reset(seed=0)[0].shape, env.action_space, env.observation_space.high.tolist()
+    ((3,), Discrete(5), [1.0, 1.0, 8.0])
     >>> env.state = (math.pi, 0.0)                  # hanging down, at rest
     >>> round(env.step(4)[1], 7)                    # the reward of u = +2 N m
     -9.8736044
     """
 
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}   # 1/dt: real time
+    frame_size = (500, 500)
     dt = 0.05                   # integration step (s)
     max_speed = 8.0             # speed clip |θ̇| <= 8 (rad/s)
     max_torque = 2.0            # actuator limit |u| <= 2 (N m)
     speed_cost = 0.1            # weight of θ̇² in the cost
     torque_cost = 0.001         # weight of u² in the cost
     STATE_NAMES = ("theta", "theta_dot")
-    RESET_HIGH = np.array([math.pi, 1.0])     # θ ~ U(-π, π) rad, θ̇ ~ U(-1, 1) rad/s
-    length = _parameter("length", "Rod length l (m).")
-    mass = _parameter("mass", "Rod mass m (kg).")
-    gravity = _parameter("gravity", "Gravitational acceleration g (m/s²).")
-    torques = _parameter("torques", "Torque of each action (N m), before the ±2 clip.")
-    version = _parameter("version", 'Integrator order, "v0" or "v1".')
+    PARAMETERS = ("length", "mass", "gravity", "torques", "max_steps", "version")
 
-    def __init__(self, length=1.0, mass=1.0, gravity=10.0,
-                 torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=200, version="v1"):
+    def __init__(self, length=1.0, mass=1.0, gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, 2.0),
+                 max_steps=200, version="v1", render_mode=None):
+        self._length = _finite("length", length, 0.0, "a finite positive number (m)")
+        self._mass = _finite("mass", mass, 0.0, "a finite positive number (kg)")
+        self._gravity = _finite("gravity", gravity, 0.0, "a finite positive number (m/s^2)")
+        self._torques = _finite_floats("torques", torques)
         if not isinstance(version, str) or version not in PENDULUM_VERSIONS:
             raise ValueError(f"version must be one of {PENDULUM_VERSIONS}, got {version!r}")
-        super().__init__(length=_positive_finite("length", length, "rod length in m"),
-                         mass=_positive_finite("mass", mass, "rod mass in kg"),
-                         gravity=_positive_finite("gravity", gravity, "m/s^2"),
-                         torques=_finite_floats("torques", torques),
-                         max_steps=_integer("max_steps", max_steps, 1), version=version)
+        self._version = version
+        super().__init__(max_steps, render_mode)
         self.action_space = Discrete(len(self._torques))
         self.observation_space = Box([-1.0, -1.0, -self.max_speed], [1.0, 1.0, self.max_speed])
+
+    length = property(lambda self: self._length, doc="Rod length l (m).")
+    mass = property(lambda self: self._mass, doc="Rod mass m (kg).")
+    gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
+    torques = property(lambda self: self._torques, doc="Torque per action (N m), before the clip.")
+    version = property(lambda self: self._version, doc='Integrator order, "v0" or "v1".')
 
     @property
     def gravity_coefficient(self):
@@ -322,6 +455,29 @@ class Pendulum(_Env):
         theta, theta_dot = state
         return np.array((math.cos(theta), math.sin(theta), theta_dot))
 
+    @staticmethod
+    def _start_box(options):
+        half = _reset_bounds(options, {"x_init": math.pi, "y_init": 1.0})
+        for key, value in half.items():
+            if value < 0:
+                raise ValueError(f"options[{key!r}] must be a half-width >= 0, got {value!r}")
+        high = np.array([half["x_init"], half["y_init"]])
+        return -high, high
+
+    def draw(self, ax):
+        """Draw the rod in matplotlib Axes ``ax`` (1.2 l around the pivot); return ``pose(obs)``,
+        which moves the drawing to observation ``obs`` and returns its artists."""
+        reach = 1.2 * self._length
+        self._frame(ax, (-reach, reach), (-reach, reach))
+        rod, = ax.plot([], [], "-", color="C0", lw=4, solid_capstyle="round")
+        ax.plot([0.0], [0.0], "o", color="0.3", ms=4)                   # the pivot
+
+        def pose(obs):
+            cos_t, sin_t = obs[0], obs[1]
+            rod.set_data([0.0, -self._length * sin_t], [0.0, self._length * cos_t])  # θ ccw
+            return (rod,)
+        return pose
+
 
 class CartPole(_Env):
     r"""Cart-pole balancing (Barto, Sutton & Anderson [14]; Gym/Gymnasium CartPole [12, 13]).
@@ -349,8 +505,10 @@ class CartPole(_Env):
     explicit Euler, tau = 0.02 s, positions with the OLD velocities: x += tau ẋ,
     ẋ += tau ẍ, θ += tau θ̇, θ̇ += tau θ̈.
     Reward: 1.0 on every step, the terminating one included (return = episode length).
-    Start: (x, ẋ, θ, θ̇) ~ U(-0.05, 0.05)⁴. End: terminated when |x| > 2.4 or |θ| > 12°
-    (strict, new state); truncated at ``max_steps`` (CartPole-v0, the paper's: 200).
+    Start: (x, ẋ, θ, θ̇) ~ U(low, high)⁴, by default low = -0.05, high = 0.05;
+    ``reset(options={"low": ..., "high": ...})`` sets either, as in Gymnasium.
+    End: terminated when |x| > 2.4 or |θ| > 12° (strict, new state); truncated at
+    ``max_steps`` (CartPole-v0, the paper's: 200).
 
     Parameters (read-only)
         length : float, default 0.5 -- HALF the pole length l (m), pivot to centre of mass
@@ -358,7 +516,8 @@ class CartPole(_Env):
         masscart, masspole : float, default 1.0, 0.1 -- cart mass m_c, pole mass m_p (kg).
             Paper m_c: agent 1, experts 0.001, 0.5, 2.1, 5.0, 8.0.
         gravity : float, default 9.8 -- g (m/s²).
-        max_steps : int, default 200 -- truncation horizon (paper Table 2, CartPole-v0).
+        max_steps : int or None, default 200 -- truncation horizon (paper Table 2, v0).
+        render_mode : {None, "rgb_array", "human"} -- what ``render`` does.
 
     Gymnasium's ``CartPoleEnv`` caches ``total_mass`` and ``polemass_length`` in ``__init__``,
     so assigning its ``masscart`` later changes nothing. With ``masscart=0.001`` (a paper
@@ -370,26 +529,33 @@ class CartPole(_Env):
     ((1.0, False), 1, -11.5)
     """
 
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}   # 1/tau: real time
     tau = 0.02                                          # integration step (s)
     force_mag = 10.0                                    # |F| of a push (N)
     x_threshold = 2.4                                   # terminated when |x| > 2.4 (m)
     theta_threshold_radians = 12 * 2 * math.pi / 360    # terminated when |θ| > 12° (rad)
     STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")
-    RESET_HIGH = 0.05           # each of (x, ẋ, θ, θ̇) ~ U(-0.05, 0.05), as Gymnasium draws it
-    length = _parameter("length", "HALF the pole length l (m).")
-    masscart = _parameter("masscart", "Cart mass m_c (kg).")
-    masspole = _parameter("masspole", "Pole mass m_p (kg).")
-    gravity = _parameter("gravity", "Gravitational acceleration g (m/s²).")
+    PARAMETERS = ("length", "masscart", "masspole", "gravity", "max_steps")
 
-    def __init__(self, length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, max_steps=200):
-        super().__init__(length=_positive_finite("length", length, "HALF pole length in m"),
-                         masscart=_positive_finite("masscart", masscart, "cart mass in kg"),
-                         masspole=_positive_finite("masspole", masspole, "pole mass in kg"),
-                         gravity=_positive_finite("gravity", gravity, "m/s^2"),
-                         max_steps=_integer("max_steps", max_steps, 1))
+    def __init__(self, length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, max_steps=200,
+                 render_mode=None):
+        self._length = _finite("length", length, 0.0, "a finite positive number (m)")
+        self._masscart = _finite("masscart", masscart, 0.0, "a finite positive number (kg)")
+        self._masspole = _finite("masspole", masspole, 0.0, "a finite positive number (kg)")
+        self._gravity = _finite("gravity", gravity, 0.0, "a finite positive number (m/s^2)")
+        super().__init__(max_steps, render_mode)
         self.action_space = Discrete(2)
         high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
         self.observation_space = Box(-np.array(high), high)
+
+    @property
+    def length(self):
+        """HALF the pole length l (m)."""
+        return self._length
+
+    masscart = property(lambda self: self._masscart, doc="Cart mass m_c (kg).")
+    masspole = property(lambda self: self._masspole, doc="Pole mass m_p (kg).")
+    gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
 
     @property
     def total_mass(self):
@@ -420,8 +586,33 @@ class CartPole(_Env):
     def _observe(state):
         return np.array(state)
 
+    @staticmethod
+    def _start_box(options):
+        box = _reset_bounds(options, {"low": -0.05, "high": 0.05})
+        if box["low"] > box["high"]:
+            raise ValueError(f"options['low'] must be <= options['high'], got {box}")
+        return box["low"], box["high"]
 
-# ---- Construction by name, and the paper's experts ----
+    def draw(self, ax):
+        """Draw track, cart (0.4 m x 0.24 m) and pole (2 l long) in matplotlib Axes ``ax``;
+        return ``pose(obs)``, which moves the drawing to observation ``obs``."""
+        from matplotlib.patches import Rectangle
+        self._frame(ax, (-1.2 * self.x_threshold, 1.2 * self.x_threshold),
+                    (-0.3, 2.2 * self._length))
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        cart = ax.add_patch(Rectangle((-0.2, -0.12), 0.4, 0.24, color="k"))
+        pole, = ax.plot([], [], "-", color="C0", lw=4, solid_capstyle="round")
+
+        def pose(obs):
+            x, theta = obs[0], obs[2]
+            cart.set_x(x - 0.2)
+            pole.set_data([x, x + 2 * self._length * math.sin(theta)],
+                          [0.0, 2 * self._length * math.cos(theta)])
+            return cart, pole
+        return pose
+
+
+# ---- Construction by name, the paper's experts, and Gymnasium's registry ----
 def make(name, **params):
     """``Pendulum`` or ``CartPole`` by name, built with constructor keywords ``params``.
 
@@ -448,3 +639,42 @@ def expert_params(name, varied):
         raise ValueError(f"varied must be one of {tuple(table['experts'])} for {name}, "
                          f"got {varied!r}")
     return tuple({**table["agent"], varied: value} for value in table["experts"][varied])
+
+
+GYMNASIUM_IDS = {
+    "smmotil/CartPole-v1": (CartPole, {}, 500, 475.0),
+    "smmotil/Pendulum-v0": (Pendulum, {"version": "v0"}, 200, None),
+    "smmotil/Pendulum-v1": (Pendulum, {"version": "v1"}, 200, None),
+}
+"""Gymnasium id -> (class, constructor keywords, TimeLimit steps, reward threshold), the
+values of Gymnasium's CartPole-v1, Pendulum-v1 and gym's Pendulum-v0."""
+
+
+def register_gymnasium():
+    """Register ``GYMNASIUM_IDS`` with Gymnasium (imported here), each as a subclass of the
+    env and ``gymnasium.Env`` with Gymnasium's spaces; TimeLimit truncates (``max_steps=None``).
+    ``import envs`` calls it when Gymnasium is already imported, as ``gymnasium.make("envs:
+    smmotil/CartPole-v1", length=1.2)`` has; call it yourself if you imported envs first."""
+    import gymnasium
+
+    def gymnasium_class(base):
+        class GymnasiumEnv(base, gymnasium.Env):
+            __doc__ = base.__doc__
+
+            def __init__(self, **params):
+                super().__init__(**params)
+                space = self.observation_space
+                self.action_space = gymnasium.spaces.Discrete(self.action_space.n)
+                self.observation_space = gymnasium.spaces.Box(space.low, space.high,
+                                                              dtype=np.float64)
+        GymnasiumEnv.__name__ = GymnasiumEnv.__qualname__ = base.__name__
+        return GymnasiumEnv
+
+    for env_id, (base, params, steps, threshold) in GYMNASIUM_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point=gymnasium_class(base), max_episode_steps=steps,
+                               reward_threshold=threshold, kwargs={**params, "max_steps": None})
+
+
+if "gymnasium" in sys.modules:    # gymnasium.make("envs:...") imports gymnasium, then envs
+    register_gymnasium()
