@@ -9,7 +9,7 @@ Notation
     Q, Q⁻         online and target networks, Q(s, ·) of shape (A,)
     y, δ, ρ       Bellman target, TD error δ = Q(s, a) − y, TD loss ρ(δ)
 Use: ``history, agent = train(env, DQNConfig(seed=0))``, env from envs.py or Gymnasium.
-Test: ``python -m pytest -q --doctest-modules test_smmotil.py dqn_numpy.py``
+Test: ``python -m pytest test_dqn_numpy.py dqn_numpy.py``
 
 References (numbered as in the README)
     [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in
@@ -22,12 +22,16 @@ References (numbered as in the README)
 """
 import dataclasses
 import json
+import inspect
 import math
 import numbers
+import os
+import pathlib
 
 import numpy as np
 
-_STREAMS = ("init", "explore", "replay", "env_reset", "eval")   # spawned from DQNConfig.seed
+# The learner's random streams, spawned from DQNConfig.seed in DQNAgent.__init__ alone
+_STREAMS = ("init", "explore", "replay", "env_reset", "eval", "reward", "eval_reward")
 _FIELDS = ("obs", "action", "reward", "next_obs", "terminated")  # a transition (s, a, r, s', ·)
 
 
@@ -39,7 +43,7 @@ class DQNConfig:
     """
 
     seed: int = 0
-    """Root of the streams: initialisation, exploration, replay, env resets, evaluation."""
+    """Root of every stream: init, exploration, replay, env resets, evaluation, rewards."""
     hidden: tuple = (64, 64)
     """Widths of the ReLU hidden layers (not in the paper)."""
     lr: float = 1e-3
@@ -95,12 +99,6 @@ class DQNConfig:
         _check_config(self)
 
 
-def _rngs(seed):
-    """One Generator per name in _STREAMS, from ``SeedSequence(seed).spawn``."""
-    children = np.random.SeedSequence(seed).spawn(len(_STREAMS))
-    return {name: np.random.default_rng(child) for name, child in zip(_STREAMS, children)}
-
-
 class MLP:
     """ReLU multilayer perceptron; its weights are views into one flat parameter vector.
 
@@ -117,16 +115,23 @@ class MLP:
         self.sizes = tuple(sizes)
         shapes = list(zip(self.sizes[:-1], self.sizes[1:]))     # (n_{l−1}, n_l) per layer
         n = sum(i * o + o for i, o in shapes)
-        self.params, self.grad = np.empty(n, dtype), np.zeros(n, dtype)
-        self.W, self.b, self.dW, self.db, k = [], [], [], [], 0
-        for i, o in shapes:                                      # [W_1, b_1, W_2, b_2, ...]
-            for flat, W, b in ((self.params, self.W, self.b), (self.grad, self.dW, self.db)):
-                W.append(flat[k:k + i * o].reshape(i, o))
-                b.append(flat[k + i * o:k + i * o + o])
-            k += i * o + o
-        for W, b in zip(self.W, self.b):
-            (i, o), bound = W.shape, 1.0 / math.sqrt(W.shape[0])
-            W[...], b[...] = rng.uniform(-bound, bound, (o, i)).T, rng.uniform(-bound, bound, o)
+        self.params = np.empty(n, dtype)                         # [W_1, b_1, W_2, b_2, ...]
+        self.grad = np.zeros(n, dtype)                           # the same layout
+        self.W = []
+        self.b = []
+        self.dW = []
+        self.db = []
+        k = 0
+        for i, o in shapes:
+            self.W.append(self.params[k:k + i * o].reshape(i, o))
+            self.dW.append(self.grad[k:k + i * o].reshape(i, o))
+            k += i * o
+            self.b.append(self.params[k:k + o])
+            self.db.append(self.grad[k:k + o])
+            k += o
+            bound = 1.0 / math.sqrt(i)
+            self.W[-1][...] = rng.uniform(-bound, bound, (o, i)).T   # drawn as W_l (n_l, n_{l−1})
+            self.b[-1][...] = rng.uniform(-bound, bound, o)
 
     def forward(self, x):
         """Outputs h_L (B, n_L) of inputs x (B, n_0); keeps [h_0..h_L] in ``h`` for backward."""
@@ -160,9 +165,16 @@ class Adam:
 
     def __init__(self, params, lr=1e-3, beta1=0.9, beta2=0.999, eps=1e-8, flush_every=0,
                  flush_threshold=1e-30):
-        self.params, self.lr, self.beta1, self.beta2, self.eps = params, lr, beta1, beta2, eps
-        self.flush_every, self.flush_threshold = flush_every, flush_threshold
-        self.m, self.v, self.t = np.zeros_like(params), np.zeros_like(params), 0
+        self.params = params
+        self.lr = lr
+        self.beta1 = beta1
+        self.beta2 = beta2
+        self.eps = eps
+        self.flush_every = flush_every
+        self.flush_threshold = flush_threshold
+        self.m = np.zeros_like(params)                    # m_0 = 0
+        self.v = np.zeros_like(params)                    # v_0 = 0
+        self.t = 0
 
     def step(self, grad):
         """One update of ``params`` from the gradient ``grad`` (same shape)."""
@@ -192,9 +204,14 @@ class ReplayBuffer:
     """
 
     def __init__(self, capacity, obs_dim, rng, dtype=np.float64):
-        self.capacity, self.rng, self.size, self.pos = capacity, rng, 0, 0
-        self.obs, self.next_obs = (np.zeros((capacity, obs_dim), dtype) for _ in range(2))
-        self.action, self.reward = np.zeros(capacity, dtype=np.int64), np.zeros(capacity, dtype)
+        self.capacity = capacity
+        self.rng = rng
+        self.size = 0                                     # filled slots
+        self.pos = 0                                      # slot written next
+        self.obs = np.zeros((capacity, obs_dim), dtype)
+        self.action = np.zeros(capacity, dtype=np.int64)
+        self.reward = np.zeros(capacity, dtype)
+        self.next_obs = np.zeros((capacity, obs_dim), dtype)
         self.terminated = np.zeros(capacity, dtype=bool)
 
     def add(self, obs, action, reward, next_obs, terminated):
@@ -235,23 +252,28 @@ def epsilon_at(episode, config):
 
 class DQNAgent:
     """DQN [7] with a hard-synchronised target network [8] and, by default, the double-DQN
-    target [11], trained by Adam [9] on uniform replay; its Generators come from config.seed."""
+    target [11], trained by Adam [9] on uniform replay. ``rngs``: a Generator per _STREAMS
+    name, from ``SeedSequence(config.seed).spawn`` here, the one seeding place; the agent
+    uses "init", "explore", "replay", and `train` the others (see there)."""
 
     def __init__(self, obs_dim, n_actions, config=None):
         config = DQNConfig() if config is None else config
         if not isinstance(config, DQNConfig):
             raise TypeError(f"config must be a DQNConfig, got {type(config).__name__}")
-        _check_int("obs_dim", obs_dim, 1)
-        _check_int("n_actions", n_actions, 1)
-        self.obs_dim, self.n_actions, self.config = int(obs_dim), int(n_actions), config
-        rngs = _rngs(config.seed)
-        self.explore_rng, sizes = rngs["explore"], (self.obs_dim, *config.hidden, self.n_actions)
+        self.obs_dim = _check_int("obs_dim", obs_dim, 1)
+        self.n_actions = _check_int("n_actions", n_actions, 1)
+        self.config = config
+        children = np.random.SeedSequence(config.seed).spawn(len(_STREAMS))
+        self.rngs = {name: np.random.default_rng(c) for name, c in zip(_STREAMS, children)}
+        self.explore_rng = self.rngs["explore"]
+        sizes = (self.obs_dim, *config.hidden, self.n_actions)
         dtype = np.dtype(config.dtype)
-        self.online, self.target = MLP(sizes, rngs["init"], dtype), MLP(sizes, rngs["init"], dtype)
+        self.online = MLP(sizes, self.rngs["init"], dtype)
+        self.target = MLP(sizes, self.rngs["init"], dtype)
         self.sync_target()                       # Q⁻ = Q: the target's own draws are dropped
         self.optim = Adam(self.online.params, config.lr, config.adam_beta1, config.adam_beta2,
                           config.adam_eps, config.flush_every, config.flush_threshold)
-        self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, rngs["replay"], dtype)
+        self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, self.rngs["replay"], dtype)
         self.n_updates = 0
 
     def sync_target(self):
@@ -294,7 +316,9 @@ class DQNAgent:
         δ = Q(s, a) − y, and ρ is the Huber loss [10] of threshold κ = huber_delta, or δ²/2.
         y is a constant: no gradient flows through Q⁻ or Q(s', ·).
         """
-        cfg, rows, s2 = self.config, np.arange(len(batch["action"])), batch["next_obs"]
+        cfg = self.config
+        rows = np.arange(len(batch["action"]))
+        s2 = batch["next_obs"]
         q_next = self.target.forward(s2)                              # Q⁻(s', ·)   (B, A)
         if cfg.double_dqn:
             a_star = self.online.forward(s2).argmax(axis=1)           # online net picks a*
@@ -313,14 +337,21 @@ class DQNAgent:
         return float(np.mean(c * (delta - 0.5 * c))), self.online.backward(dq)
 
     def save(self, path):
-        """Write the weights and the config to ``path`` (.npz, no pickle)."""
+        """Write the weights and the config to an .npz archive (no pickle); return its path.
+
+        ``path`` (str or os.PathLike) gets the suffix ".npz" unless it ends with it, as
+        ``numpy.savez`` does; `load` applies the same rule, so ``save("x")`` and
+        ``load("x")`` both mean x.npz.
+        """
+        path = _npz_path(path)
         np.savez(path, online=self.online.params, target=self.target.params, obs_dim=self.obs_dim,
                  n_actions=self.n_actions, config=json.dumps(dataclasses.asdict(self.config)))
+        return path
 
     @classmethod
     def load(cls, path):
-        """The agent written by ``save`` (weights and config; empty replay, fresh Adam)."""
-        with np.load(path, allow_pickle=False) as z:
+        """The agent written by ``save(path)`` (weights and config; empty replay, fresh Adam)."""
+        with np.load(_npz_path(path), allow_pickle=False) as z:
             cfg = json.loads(str(z["config"]))
             agent = cls(int(z["obs_dim"]), int(z["n_actions"]),
                         DQNConfig(**{**cfg, "hidden": tuple(cfg["hidden"])}))
@@ -328,15 +359,22 @@ class DQNAgent:
         return agent
 
 
-def env_dims(env):
-    """(obs_dim, n_actions) of ``env``: its ``obs_dim``/``n_actions`` or Gymnasium's spaces."""
+def env_dims(env, name="env"):
+    """(obs_dim, n_actions) of ``env``: its ``obs_dim``/``n_actions`` (envs.py) or its
+    Gymnasium spaces, a 1-D observation space and a Discrete action space; ``name`` is the
+    argument that the error messages blame."""
     if hasattr(env, "obs_dim") and hasattr(env, "n_actions"):
         return int(env.obs_dim), int(env.n_actions)
     shape = getattr(getattr(env, "observation_space", None), "shape", None)
-    n = getattr(getattr(env, "action_space", None), "n", None)
-    if shape is None or len(shape) != 1 or n is None:
-        raise TypeError(f"env must have obs_dim/n_actions or Gymnasium spaces, got {env!r}")
-    return int(shape[0]), int(n)
+    if shape is None or len(shape) != 1:
+        raise TypeError(f"{name} must have obs_dim and n_actions, or Gymnasium spaces with a "
+                        f"1-D observation space, got {env!r}")
+    space = getattr(env, "action_space", None)
+    if not hasattr(space, "n"):
+        raise TypeError(f"{name} must have a Discrete action space (the DQN picks one of n "
+                        f"actions), got {space!r}: continuous actions (a Box) must be "
+                        f"discretised first, as envs.Pendulum does with its torques")
+    return int(shape[0]), int(space.n)
 
 
 def rollout(env, policy, seed, max_steps=None):
@@ -347,7 +385,8 @@ def rollout(env, policy, seed, max_steps=None):
     if max_steps is not None:
         _check_int("max_steps", max_steps, 1)
     obs, _ = env.reset(seed=seed)
-    total, states = 0.0, []
+    total = 0.0
+    states = []
     while max_steps is None or len(states) < max_steps:
         obs, r, terminated, truncated, _ = env.step(policy(obs))   # advance the observation
         total += float(r)
@@ -360,9 +399,8 @@ def rollout(env, policy, seed, max_steps=None):
 def evaluate(agent, env, episodes, seed):
     """Greedy (ε = 0) returns (episodes,) of ``agent`` on ``env``, each episode capped at
     ``agent.config.max_steps``; the reset seeds are drawn from ``seed``."""
-    _check_int("episodes", episodes, 1)
-    _check_int("seed", seed, 0)
-    rng = np.random.default_rng(seed)
+    episodes = _check_int("episodes", episodes, 1)
+    rng = np.random.default_rng(_check_int("seed", seed, 0))
     return np.array([rollout(env, agent.greedy_action, int(rng.integers(2**31 - 1)),
                              agent.config.max_steps)[1] for _ in range(episodes)])
 
@@ -371,13 +409,20 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     """Train a DQN on ``env``: the learner of paper Sec. 3.3, rewards fixed at episode end.
 
     Each step takes an ε-greedy action and, once ``learning_starts`` transitions are
-    stored, updates every ``train_every`` steps. At an episode's end its rewards are fixed,
-    the env's or ``reward_fn(states)`` ((n, obs_dim) states s_1..s_n -> (n,) real), scaled by
+    stored, updates every ``train_every`` steps. Every episode, in training and in
+    evaluation, stops after ``config.max_steps`` steps (200 by default) if the env has not
+    ended it, also where the env's own limit is longer (CartPole-v1: 500); that stop is a
+    truncation. At an episode's end its rewards are fixed, the env's or
+    ``reward_fn(next_observations, rng)`` ((n, obs_dim) states s_1..s_n -> (n,) real; ``rng``
+    a Generator for the reward's own randomness, such as directions), scaled by
     ``reward_scale`` and stored in replay: env and imitation rewards share one code path.
     Every ``eval_every`` episodes and at the last, the greedy policy plays ``eval_episodes``
     episodes of ``eval_env`` (default ``env``) from fixed start states, scored by the mean
     true return, or the mean imitation return with ``reward_fn`` (no true reward reaches
-    an imitator); ``keep_best`` returns the best-scoring weights.
+    an imitator); ``keep_best`` returns the best-scoring weights. Streams (DQNAgent): env
+    resets from "env_reset", start states from "eval"; ``rng`` is "reward" in training and,
+    in scoring, "eval_reward" re-seeded at each evaluation, so evaluating never changes what
+    the agent trains on and every checkpoint is scored with the same draws.
 
     Returns (history, agent). history: per episode "return" (true), "imitation_return"
     (of reward_fn; NaN without), "length", "loss" (mean TD loss; NaN if no update),
@@ -385,61 +430,81 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     return), "eval_score"; "best_episode" (0-d), the episode of the returned weights.
     """
     config = DQNConfig() if config is None else config     # DQNAgent checks its type
-    _check_int("episodes", episodes, 1)
-    if reward_fn is not None and not callable(reward_fn):
-        raise TypeError(f"reward_fn must be callable or None, got {reward_fn!r}")
-    obs_dim, n_actions = env_dims(env)
+    episodes = _check_int("episodes", episodes, 1)
+    _check_reward_fn(reward_fn)
+    dims = env_dims(env)
     eval_env = env if eval_env is None else eval_env
-    agent, rngs, T = DQNAgent(obs_dim, n_actions, config), _rngs(config.seed), config.max_steps
-    # the same start states at every evaluation: checkpoints compete on equal terms
+    if env_dims(eval_env, "eval_env") != dims:
+        raise ValueError(f"eval_env must have the (obs_dim, n_actions) of env, {dims}, "
+                         f"got {env_dims(eval_env, 'eval_env')}")
+    obs_dim = dims[0]
+    agent = DQNAgent(obs_dim, dims[1], config)
+    rngs = agent.rngs
+    T = config.max_steps
+    # the same start states and reward draws at every evaluation: checkpoints compete alike
     eval_seeds = [int(rngs["eval"].integers(2**31 - 1)) for _ in range(config.eval_episodes)]
-    states, actions, env_rewards = np.empty((T + 1, obs_dim)), np.empty(T, int), np.empty(T)
+    score_seed = int(rngs["eval_reward"].integers(2**31 - 1))
+    states = np.empty((T + 1, obs_dim))                  # s_0..s_n of the current episode
+    actions = np.empty(T, int)
+    env_rewards = np.empty(T)
     hist = {k: np.full(episodes, np.nan) for k in ("return", "imitation_return", "loss")}
     hist["length"] = np.zeros(episodes, dtype=np.int64)
     hist["epsilon"] = np.array([epsilon_at(ep, config) for ep in range(episodes)])
-    evals, best, steps = [], (-math.inf, None, episodes), 0
+    evals = []                                           # (episode, mean return, score)
+    best_score = -math.inf
+    best_params = None
+    best_episode = episodes
+    steps = 0
     for ep in range(episodes):
         obs, _ = env.reset(seed=int(rngs["env_reset"].integers(2**31 - 1)))
         states[0] = _check_obs("env observation", obs, obs_dim)
-        eps, losses = hist["epsilon"][ep], []
+        losses = []
         for t in range(T):
-            a = agent.act(states[t], eps)
+            a = agent.act(states[t], hist["epsilon"][ep])
             obs, env_rewards[t], terminated, truncated, _ = env.step(a)
             # advance the observation: the next step acts on s_{t+1}
-            states[t + 1], actions[t] = _check_obs("env observation", obs, obs_dim), a
+            states[t + 1] = _check_obs("env observation", obs, obs_dim)
+            actions[t] = a
             steps += 1
             if agent.buffer.size >= max(config.learning_starts, config.batch_size) \
                     and steps % config.train_every == 0:
                 losses.append(agent.update())
             if terminated or truncated:
                 break
-        n, s_next, rewards = t + 1, states[1:t + 2], env_rewards[:t + 1]   # s_next: s_1..s_n
+        n = t + 1
+        s_next = states[1:n + 1]                         # s_1..s_n
+        rewards = env_rewards[:n]
         if reward_fn is not None:
-            rewards = _check_rewards(reward_fn(s_next.copy()), n)
+            rewards = _check_rewards(reward_fn(s_next.copy(), rngs["reward"]), n)
             hist["imitation_return"][ep] = rewards.sum()
         # only a termination stops the bootstrap; a truncation (env's or max_steps) does not
         term = (np.arange(n) == n - 1) & terminated      # True at most at the last step
         agent.buffer.add(states[:n], actions[:n], config.reward_scale * rewards, s_next, term)
-        hist["return"][ep], hist["length"][ep] = env_rewards[:n].sum(), n
+        hist["return"][ep] = env_rewards[:n].sum()
+        hist["length"][ep] = n
         hist["loss"][ep] = np.mean(losses) if losses else np.nan
         if config.eval_every and ((ep + 1) % config.eval_every == 0 or ep == episodes - 1):
             runs = [rollout(eval_env, agent.greedy_action, s, T) for s in eval_seeds]
-            rets = [g for _, g in runs]
-            score = np.mean(rets if reward_fn is None else
-                            [_check_rewards(reward_fn(x), len(x)).sum() for x, _ in runs])
-            evals.append((ep + 1, np.mean(rets), score))
-            if score >= best[0]:                         # ties: the later, longer-trained
-                best = (score, agent.online.params.copy(), ep + 1)
-    if config.keep_best and best[1] is not None:
-        agent.online.params[...] = best[1]
+            score = mean_return = np.mean([g for _, g in runs])
+            if reward_fn is not None:
+                score_rng = np.random.default_rng(score_seed)
+                score = np.mean([_check_rewards(reward_fn(x, score_rng), len(x)).sum()
+                                 for x, _ in runs])
+            evals.append((ep + 1, mean_return, score))
+            if score >= best_score:                      # ties: the later, longer-trained
+                best_score = score
+                best_params = agent.online.params.copy()
+                best_episode = ep + 1
+    if config.keep_best and best_params is not None:
+        agent.online.params[...] = best_params
         agent.sync_target()
     ev = np.array(evals, dtype=float).reshape(-1, 3)
     hist.update(eval_episode=ev[:, 0].astype(np.int64), eval_return=ev[:, 1], eval_score=ev[:, 2],
-                best_episode=np.array(best[2] if config.keep_best else episodes))
+                best_episode=np.array(best_episode if config.keep_best else episodes))
     return hist, agent
 
 
-def _check_config(c):
+def _check_config(c):                                    # numpy scalars stored as int, float
     at_least_one = ("buffer_size", "batch_size", "max_steps", "train_every",
                     "target_update_every", "eval_episodes")
     unit = {"gamma": "[0, 1]", "eps_start": "[0, 1]", "eps_end": "[0, 1]",
@@ -447,15 +512,15 @@ def _check_config(c):
     for f in dataclasses.fields(c):
         value = getattr(c, f.name)
         if f.type is int:
-            _check_int(f.name, value, 1 if f.name in at_least_one else 0)
+            value = _check_int(f.name, value, 1 if f.name in at_least_one else 0)
         elif f.type is float:
-            _check_real(f.name, value, unit.get(f.name, "(0, inf)"))
+            value = _check_real(f.name, value, unit.get(f.name, "(0, inf)"))
         elif f.type is bool and type(value) is not bool:
             raise TypeError(f"{f.name} must be a bool, got {value!r}")
+        object.__setattr__(c, f.name, value)             # frozen: the one write, at creation
     if type(c.hidden) is not tuple or not c.hidden:
         raise TypeError(f"hidden must be a non-empty tuple of ints, got {c.hidden!r}")
-    for width in c.hidden:
-        _check_int("hidden widths", width, 1)
+    object.__setattr__(c, "hidden", tuple(_check_int("hidden widths", w, 1) for w in c.hidden))
     for name, allowed in (("loss", ("huber", "mse")), ("dtype", ("float32", "float64"))):
         if getattr(c, name) not in allowed:
             raise ValueError(f"{name} must be one of {allowed}, got {getattr(c, name)!r}")
@@ -465,11 +530,12 @@ def _check_config(c):
         raise ValueError(f"batch_size must be <= buffer_size={c.buffer_size}, got {c.batch_size}")
 
 
-def _check_int(name, value, low):
+def _check_int(name, value, minimum):
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an int >= {low}, got {value!r}")
-    if value < low:
-        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+        raise TypeError(f"{name} must be an int >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+    return int(value)
 
 
 _INTERVALS = {"(0, inf)": lambda v: v > 0, "[0, 1]": lambda v: 0 <= v <= 1,
@@ -481,6 +547,18 @@ def _check_real(name, value, interval):
         raise TypeError(f"{name} must be a real number in {interval}, got {value!r}")
     if not (math.isfinite(value) and _INTERVALS[interval](value)):
         raise ValueError(f"{name} must be a real number in {interval}, got {value!r}")
+    return float(value)
+
+
+def _check_reward_fn(reward_fn):
+    if reward_fn is None:
+        return
+    if not callable(reward_fn):
+        raise TypeError(f"reward_fn must be callable or None, got {reward_fn!r}")
+    try:
+        inspect.signature(reward_fn).bind(None, None)
+    except TypeError:
+        raise TypeError(f"reward_fn must take (next_observations, rng), got {reward_fn!r}") from None
 
 
 def _check_obs(name, obs, obs_dim):
@@ -497,3 +575,10 @@ def _check_rewards(rewards, n):
     if r.shape != (n,) or not np.isfinite(r).all():
         raise ValueError(f"reward_fn must return {n} finite rewards (shape ({n},)), got {r!r}")
     return r.astype(float)
+
+
+def _npz_path(path):                                     # numpy.savez's suffix rule
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a str or os.PathLike, got {path!r}")
+    path = os.fspath(path)
+    return pathlib.Path(path if path.endswith(".npz") else path + ".npz")

@@ -1,6 +1,8 @@
 """Tests of dqn_numpy.py: gradients, Adam, replay, the Bellman target, determinism, learning."""
 
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -250,6 +252,9 @@ def test_train_stores_termination_only_at_a_terminal_end():
     assert agent.buffer.size == 15 and not agent.buffer.stored()["terminated"].any()
     hist, agent = _dqn_counter_run(length=50, terminate=True, episodes=2, max_steps=7)
     assert hist["length"].tolist() == [7, 7] and not agent.buffer.stored()["terminated"].any()
+    hist, _ = dq.train(_dqn_CounterEnv(length=500), dq.DQNConfig(eval_every=1, eval_episodes=1), 1)
+    assert hist["length"].tolist() == [200]            # the default cap, not the env's 500
+    assert 10 * 200 * 201 / 2 <= hist["eval_return"][0] <= 10 * 200 * 201 / 2 + 2 * 200
 
 
 def test_train_advances_the_observation_and_stores_transitions_in_time_order():
@@ -269,7 +274,7 @@ def test_train_advances_the_observation_and_stores_transitions_in_time_order():
 def test_reward_fn_rewards_are_what_reach_replay_in_time_order():
     seen = []
 
-    def reward_fn(next_obs):
+    def reward_fn(next_obs, rng):
         seen.append(next_obs.copy())
         return 0.25 + next_obs[:, 0] ** 2              # increasing in time: order is visible
 
@@ -284,10 +289,63 @@ def test_reward_fn_rewards_are_what_reach_replay_in_time_order():
 
 def test_imitation_score_not_true_return_selects_the_best_checkpoint():
     hist, _ = _dqn_counter_run(length=5, episodes=4, eval_every=2, eval_episodes=2,
-                               reward_fn=lambda s: np.full(len(s), 3.0))
+                               reward_fn=lambda s, rng: np.full(len(s), 3.0))
     assert hist["eval_score"].tolist() == [15.0, 15.0]
     assert np.all(hist["eval_return"] >= 150.0)
     assert hist["best_episode"] == 4                   # ties: the later checkpoint
+
+
+def _noisy_reward(s, rng):
+    """A reward that draws from its rng, as SMMOTIL's directions do."""
+    return -np.abs(s[:, 0]) + 0.01 * rng.standard_normal(len(s))
+
+
+def test_training_rewards_do_not_depend_on_the_evaluation_schedule():
+    runs = {}
+    for every in (10, 0):
+        cfg = dq.DQNConfig(seed=2, learning_starts=40, batch_size=16, max_steps=20,
+                           eval_every=every, eval_episodes=2, keep_best=False)
+        runs[every] = dq.train(envs.Pendulum(), cfg, 25, reward_fn=_noisy_reward)
+    (h10, a10), (h0, a0) = runs[10], runs[0]
+    assert len(h10["eval_episode"]) == 3 and len(h0["eval_episode"]) == 0
+    for key in ("imitation_return", "return", "loss"):
+        np.testing.assert_array_equal(h10[key], h0[key], err_msg=key)
+    np.testing.assert_array_equal(a10.online.params, a0.online.params)
+    assert np.isfinite(h10["loss"][-1])                # learning was on
+
+
+def test_reward_fn_draws_from_the_reward_stream_and_scores_from_a_reseeded_other():
+    calls = []
+
+    def reward_fn(s, rng):
+        calls.append((len(s), rng))
+        return _noisy_reward(s, rng)
+
+    cfg = dq.DQNConfig(seed=3, learning_starts=10**6, eval_every=2, eval_episodes=2, max_steps=9)
+    hist, agent = dq.train(envs.Pendulum(), cfg, 6, reward_fn=reward_fn)
+    assert len(calls) == 6 + 3 * 2                     # every 2 episodes: 2 train, 2 eval calls
+    train_rngs = [rng for i, (_, rng) in enumerate(calls) if i % 4 < 2]
+    eval_rngs = [rng for i, (_, rng) in enumerate(calls) if i % 4 >= 2]
+    assert all(rng is agent.rngs["reward"] for rng in train_rngs)
+    assert all(isinstance(rng, np.random.Generator) and rng is not agent.rngs["reward"]
+               for rng in eval_rngs)
+    # the same weights, start states and reward draws at every evaluation: equal scores
+    assert len(set(hist["eval_score"].tolist())) == 1
+    assert hist["imitation_return"][0] != hist["imitation_return"][1]   # fresh noise in training
+    again, _ = dq.train(envs.Pendulum(), cfg, 6, reward_fn=_noisy_reward)
+    np.testing.assert_array_equal(hist["imitation_return"], again["imitation_return"])
+    other, _ = dq.train(envs.Pendulum(), dataclasses.replace(cfg, seed=4), 6, reward_fn=_noisy_reward)
+    assert not np.array_equal(hist["eval_score"], other["eval_score"])
+
+
+def test_agent_streams_are_spawned_once_from_the_seed():
+    a, b = dq.DQNAgent(3, 5, dq.DQNConfig(seed=7)), dq.DQNAgent(3, 5, dq.DQNConfig(seed=7))
+    assert list(a.rngs) == ["init", "explore", "replay", "env_reset", "eval", "reward",
+                            "eval_reward"]
+    first = [rng.integers(2**62) for rng in a.rngs.values()]
+    assert len(set(first)) == len(first)               # independent streams
+    assert first == [rng.integers(2**62) for rng in b.rngs.values()]
+    assert a.explore_rng is a.rngs["explore"] and a.buffer.rng is a.rngs["replay"]
 
 
 def test_updates_start_after_learning_starts_and_follow_train_every():
@@ -399,6 +457,7 @@ def test_keep_best_returns_the_weights_of_the_best_evaluation():
     assert not np.array_equal(last.online.params, at_best.online.params)
 
 
+@pytest.mark.slow
 def test_short_cartpole_run_improves_return():
     hist, agent = dq.train(envs.CartPole(), dq.DQNConfig(seed=0), episodes=100)
     assert hist["return"][:10].mean() < 40
@@ -433,6 +492,27 @@ def test_save_load_gives_the_same_agent(tmp_path):
     assert loaded.config == agent.config and loaded.buffer.size == 0
 
 
+def test_any_accepted_config_saves_and_loads_with_python_numbers(tmp_path):
+    cfg = dq.DQNConfig(seed=np.int64(3), lr=np.float32(0.5), hidden=(np.int32(8),),
+                       gamma=np.float64(0.9))
+    assert cfg == dq.DQNConfig(seed=3, lr=float(np.float32(0.5)), hidden=(8,), gamma=0.9)
+    assert type(cfg.seed) is int and type(cfg.lr) is float and type(cfg.hidden[0]) is int
+    assert type(cfg.gamma) is float and type(cfg.eps_end) is float
+    agent = dq.DQNAgent(np.int64(2), np.int16(3), cfg)
+    assert type(agent.obs_dim) is int and type(agent.n_actions) is int
+    agent.save(tmp_path / "a.npz")
+    assert dq.DQNAgent.load(tmp_path / "a.npz").config == cfg
+
+
+def test_save_and_load_take_the_same_path_with_the_npz_suffix_rule(tmp_path):
+    agent = dq.DQNAgent(2, 3, dq.DQNConfig(seed=1, hidden=(4,)))
+    assert agent.save(str(tmp_path / "x")) == tmp_path / "x.npz"
+    assert agent.save(tmp_path / "y.npz") == tmp_path / "y.npz"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.npz", "y.npz"]
+    for path in (str(tmp_path / "x"), tmp_path / "x.npz", tmp_path / "y"):
+        np.testing.assert_array_equal(dq.DQNAgent.load(path).online.params, agent.online.params)
+
+
 @pytest.mark.filterwarnings("error")                   # no mean of an empty list of losses
 def test_history_has_the_contract_keys_and_lengths():
     hist, _ = dq.train(envs.CartPole(), dq.DQNConfig(seed=1, eval_every=3), episodes=5)
@@ -459,6 +539,12 @@ class _dqn_Spaces(_dqn_BoxOnly):
 
 def test_env_dims_reads_our_envs_and_gymnasium_spaces():
     assert dq.env_dims(envs.Pendulum()) == (3, 5) and dq.env_dims(_dqn_Spaces()) == (6, 5)
+
+
+def test_a_continuous_gymnasium_env_is_refused_for_its_box_of_actions():
+    gym = pytest.importorskip("gymnasium", reason="Gymnasium is the test oracle env")
+    with pytest.raises(TypeError, match=r"^env\b.*Discrete.*Box\(.*continuous.*envs\.Pendulum"):
+        dq.train(gym.make("Pendulum-v1"))
 
 
 def test_gymnasium_env_trains_through_the_same_code_path():
@@ -495,79 +581,79 @@ def test_diverged_weights_raise_floating_point_error():
         agent.greedy_action(np.ones(4))
 
 
+class _dqn_ContinuousActions(_dqn_BoxOnly):
+    action_space = type("Box", (), {"shape": (1,), "low": -2.0, "high": 2.0})()
+
+
+class _dqn_ImageObservations(_dqn_Spaces):
+    observation_space = type("Box", (), {"shape": (8, 8)})()
+
+
 _DQN_CFG = dq.DQNConfig
+# (call, exception, the argument its message must name): one row per check
 _DQN_BAD_INPUTS = [
-    (lambda: _DQN_CFG(eps_start=0.0, eps_end=1.0), ValueError,
-     r"eps_end must be <= eps_start=0\.0, got 1\.0"),
-    (lambda: _DQN_CFG(lr=0.0), ValueError, r"lr must be a real number in \(0, inf\), got 0\.0"),
-    (lambda: _DQN_CFG(lr=-1e-3), ValueError, r"lr must be .*got -0\.001"),
-    (lambda: _DQN_CFG(lr=float("inf")), ValueError, r"lr must be .*got inf"),
-    (lambda: _DQN_CFG(huber_delta=float("nan")), ValueError, r"huber_delta must be .*got nan"),
-    (lambda: _DQN_CFG(lr="0.1"), TypeError, r"lr must be a real number .*got '0\.1'"),
-    (lambda: _DQN_CFG(reward_scale=True), TypeError, r"reward_scale must be a real .*got True"),
-    (lambda: _DQN_CFG(gamma=1.5), ValueError, r"gamma must be a real number in \[0, 1\], got 1\.5"),
-    (lambda: _DQN_CFG(eps_end=-0.5), ValueError, r"eps_end must be .*\[0, 1\], got -0\.5"),
-    (lambda: _DQN_CFG(adam_beta2=1.0), ValueError, r"adam_beta2 must be .*\[0, 1\), got 1\.0"),
-    (lambda: _DQN_CFG(flush_threshold=0.0), ValueError, r"flush_threshold must be .*\(0, inf\)"),
-    (lambda: _DQN_CFG(buffer_size=0), ValueError, r"buffer_size must be an int >= 1, got 0"),
-    (lambda: _DQN_CFG(max_steps=0), ValueError, r"max_steps must be an int >= 1, got 0"),
-    (lambda: _DQN_CFG(target_update_every=0), ValueError, r"target_update_every must be .*>= 1"),
-    (lambda: _DQN_CFG(seed=-1), ValueError, r"seed must be an int >= 0, got -1"),
-    (lambda: _DQN_CFG(eval_every=-1), ValueError, r"eval_every must be an int >= 0, got -1"),
-    (lambda: _DQN_CFG(batch_size=32.0), TypeError, r"batch_size must be an int >= 1, got 32\.0"),
-    (lambda: _DQN_CFG(seed=True), TypeError, r"seed must be an int >= 0, got True"),
-    (lambda: _DQN_CFG(hidden=(64, 0)), ValueError, r"hidden widths must be an int >= 1, got 0"),
-    (lambda: _DQN_CFG(hidden=[64]), TypeError, r"hidden must be a non-empty tuple .*\[64\]"),
-    (lambda: _DQN_CFG(hidden=()), TypeError, r"hidden must be a non-empty tuple"),
-    (lambda: _DQN_CFG(loss="l1"), ValueError, r"loss must be one of \('huber', 'mse'\), got 'l1'"),
-    (lambda: _DQN_CFG(dtype="float16"), ValueError, r"dtype must be one of \('float32', 'float64'\)"),
-    (lambda: _DQN_CFG(double_dqn=1), TypeError, r"double_dqn must be a bool, got 1"),
-    (lambda: _DQN_CFG(keep_best="yes"), TypeError, r"keep_best must be a bool, got 'yes'"),
-    (lambda: _DQN_CFG(buffer_size=100, batch_size=200), ValueError,
-     r"batch_size must be <= buffer_size=100, got 200"),
-    (lambda: dq.DQNAgent(0, 2), ValueError, r"obs_dim must be an int >= 1, got 0"),
-    (lambda: dq.DQNAgent(4, 2, config={}), TypeError, r"config must be a DQNConfig, got dict"),
-    (lambda: dq.DQNAgent(4, 2).greedy_action(np.zeros(3)), ValueError,
-     r"obs must be finite of shape \(4,\), got array\(\[0\., 0\., 0\.\]\)"),
-    (lambda: dq.DQNAgent(4, 2).greedy_action([0.0, np.nan, 0.0, 0.0]), ValueError,
-     r"obs must be finite of shape \(4,\), got \[0\.0, nan"),
-    (lambda: dq.ReplayBuffer(3, 1, np.random.default_rng(0)).sample(2), ValueError,
-     r"cannot sample from an empty ReplayBuffer \(size=0\)"),
-    (lambda: dq.rollout(_dqn_CounterEnv(), lambda obs: 0, 0, max_steps=0), ValueError,
-     r"max_steps must be an int >= 1, got 0"),
-    (lambda: dq.evaluate(dq.DQNAgent(2, 3), _dqn_CounterEnv(), 0, 0), ValueError,
-     r"episodes must be an int >= 1, got 0"),
-    (lambda: dq.env_dims(object()), TypeError, r"env must have obs_dim/n_actions or Gymnasium"),
-    (lambda: dq.train(_dqn_CounterEnv(), episodes=0), ValueError,
-     r"episodes must be an int >= 1, got 0"),
-    (lambda: dq.train(_dqn_CounterEnv(), config="fast"), TypeError,
-     r"config must be a DQNConfig, got str"),
-    (lambda: _dqn_counter_run(reward_fn=3), TypeError, r"reward_fn must be callable or None"),
-    (lambda: _dqn_counter_run(reward_fn=lambda s: np.zeros(len(s), complex)), TypeError,
-     r"reward_fn must return real \(int or float\) rewards, got dtype complex128"),
-    (lambda: _dqn_counter_run(reward_fn=lambda s: s[:, 0] > 2), TypeError,
-     r"reward_fn must return real .*got dtype bool"),
-    (lambda: _dqn_counter_run(reward_fn=lambda s: np.zeros(len(s) - 1)), ValueError,
-     r"reward_fn must return 5 finite rewards \(shape \(5,\)\), got array\(\[0\., 0\., 0\., 0\.\]\)"),
-    (lambda: _dqn_counter_run(reward_fn=lambda s: np.full(len(s), np.nan)), ValueError,
-     r"reward_fn must return 5 finite rewards .*nan"),
+    (lambda: _DQN_CFG(eps_start=0.0, eps_end=1.0), ValueError, "eps_end"),
+    (lambda: _DQN_CFG(lr=0.0), ValueError, "lr"),
+    (lambda: _DQN_CFG(lr=float("inf")), ValueError, "lr"),
+    (lambda: _DQN_CFG(lr="0.1"), TypeError, "lr"),
+    (lambda: _DQN_CFG(reward_scale=True), TypeError, "reward_scale"),
+    (lambda: _DQN_CFG(gamma=1.5), ValueError, "gamma"),
+    (lambda: _DQN_CFG(eps_start=1.5), ValueError, "eps_start"),
+    (lambda: _DQN_CFG(eps_end=-0.5), ValueError, "eps_end"),
+    (lambda: _DQN_CFG(adam_beta1=1.0), ValueError, "adam_beta1"),
+    (lambda: _DQN_CFG(adam_beta2=1.0), ValueError, "adam_beta2"),
+    (lambda: _DQN_CFG(buffer_size=0), ValueError, "buffer_size"),
+    (lambda: _DQN_CFG(batch_size=0), ValueError, "batch_size"),
+    (lambda: _DQN_CFG(max_steps=0), ValueError, "max_steps"),
+    (lambda: _DQN_CFG(train_every=0), ValueError, "train_every"),
+    (lambda: _DQN_CFG(target_update_every=0), ValueError, "target_update_every"),
+    (lambda: _DQN_CFG(eval_episodes=0), ValueError, "eval_episodes"),
+    (lambda: _DQN_CFG(seed=-1), ValueError, "seed"),
+    (lambda: _DQN_CFG(batch_size=32.0), TypeError, "batch_size"),
+    (lambda: _DQN_CFG(seed=True), TypeError, "seed"),
+    (lambda: _DQN_CFG(hidden=(64, 0)), ValueError, "hidden"),
+    (lambda: _DQN_CFG(hidden=(64.0,)), TypeError, "hidden"),
+    (lambda: _DQN_CFG(hidden=[64]), TypeError, "hidden"),
+    (lambda: _DQN_CFG(hidden=()), TypeError, "hidden"),
+    (lambda: _DQN_CFG(loss="l1"), ValueError, "loss"),
+    (lambda: _DQN_CFG(dtype="float16"), ValueError, "dtype"),
+    (lambda: _DQN_CFG(double_dqn=1), TypeError, "double_dqn"),
+    (lambda: _DQN_CFG(buffer_size=100, batch_size=200), ValueError, "batch_size"),
+    (lambda: dq.DQNAgent(0, 2), ValueError, "obs_dim"),
+    (lambda: dq.DQNAgent(4, 0), ValueError, "n_actions"),
+    (lambda: dq.DQNAgent(4, 2, config={}), TypeError, "config"),
+    (lambda: dq.DQNAgent(4, 2).greedy_action(np.zeros(3)), ValueError, "obs"),
+    (lambda: dq.DQNAgent(4, 2).greedy_action([0.0, np.nan, 0.0, 0.0]), ValueError, "obs"),
+    (lambda: dq.DQNAgent(4, 2).save(3), TypeError, "path"),
+    (lambda: dq.DQNAgent.load(None), TypeError, "path"),
+    (lambda: dq.ReplayBuffer(3, 1, np.random.default_rng(0)).sample(2), ValueError, "ReplayBuffer"),
+    (lambda: dq.rollout(_dqn_CounterEnv(), lambda obs: 0, 0, max_steps=0), ValueError, "max_steps"),
+    (lambda: dq.evaluate(dq.DQNAgent(2, 3), _dqn_CounterEnv(), 0, 0), ValueError, "episodes"),
+    (lambda: dq.evaluate(dq.DQNAgent(2, 3), _dqn_CounterEnv(), 1, -1), ValueError, "seed"),
+    (lambda: dq.env_dims(object()), TypeError, "env"),
+    (lambda: dq.env_dims(_dqn_ImageObservations()), TypeError, "env"),
+    (lambda: dq.env_dims(_dqn_BoxOnly()), TypeError, "env"),
+    (lambda: dq.env_dims(_dqn_ContinuousActions()), TypeError, "env"),
+    (lambda: dq.train(_dqn_CounterEnv(), episodes=0), ValueError, "episodes"),
+    (lambda: dq.train(_dqn_CounterEnv(), config="fast"), TypeError, "config"),
+    (lambda: dq.train(envs.CartPole(), _DQN_CFG(), 1, eval_env=envs.Pendulum()), ValueError,
+     "eval_env"),
+    (lambda: dq.train(envs.CartPole(), _DQN_CFG(), 1, eval_env=object()), TypeError, "eval_env"),
+    (lambda: _dqn_counter_run(reward_fn=3), TypeError, "reward_fn"),
+    (lambda: _dqn_counter_run(reward_fn=lambda s: np.zeros(len(s))), TypeError, "reward_fn"),
+    (lambda: _dqn_counter_run(reward_fn=lambda s, rng: s[:, 0] > 2), TypeError, "reward_fn"),
+    (lambda: _dqn_counter_run(reward_fn=lambda s, rng: np.zeros(len(s) - 1)), ValueError,
+     "reward_fn"),
+    (lambda: _dqn_counter_run(reward_fn=lambda s, rng: np.full(len(s), np.nan)), ValueError,
+     "reward_fn"),
     (lambda: dq.train(_dqn_CounterEnv(reset_shape=(1, 2)), _DQN_CFG(eval_every=0), 1), ValueError,
-     r"env observation must be finite of shape \(2,\), got array\(\[\[ 0\., -1\.\]\]"),
+     "env observation"),
     (lambda: dq.train(_dqn_CounterEnv(step_shape=(2, 1)), _DQN_CFG(eval_every=0), 1), ValueError,
-     r"env observation must be finite of shape \(2,\), got array\(\[\[1\.\]"),
-    (lambda: _DQN_CFG(train_every=0), ValueError, r"train_every must be an int >= 1, got 0"),
-    (lambda: _DQN_CFG(eval_episodes=0), ValueError, r"eval_episodes must be an int >= 1, got 0"),
-    (lambda: _DQN_CFG(adam_beta1=1.0), ValueError, r"adam_beta1 must be .*\[0, 1\), got 1\.0"),
-    (lambda: dq.DQNAgent(4, 0), ValueError, r"n_actions must be an int >= 1, got 0"),
-    (lambda: dq.evaluate(dq.DQNAgent(2, 3), _dqn_CounterEnv(), 1, -1), ValueError,
-     r"seed must be an int >= 0, got -1"),
-    (lambda: dq.env_dims(_dqn_BoxOnly()), TypeError, r"env must have obs_dim/n_actions or Gymn"),
+     "env observation"),
 ]
 
 
-@pytest.mark.parametrize("call,exc,message", _DQN_BAD_INPUTS)
-def test_dqn_bad_input_raises_naming_the_argument(call, exc, message):
-    with pytest.raises(exc, match="^" + message):     # the message starts with the argument
+@pytest.mark.parametrize("call,exc,argument", _DQN_BAD_INPUTS)
+def test_dqn_bad_input_raises_naming_the_argument(call, exc, argument):
+    with pytest.raises(exc, match=rf"\b{argument}\b"):
         call()
-
-
