@@ -45,7 +45,8 @@ class _RpCountingExecutor(concurrent.futures.ThreadPoolExecutor):
         self.submitted = []
 
     def submit(self, fn, *args, **kwargs):
-        self.submitted.append(tuple(args[1][:3]))  # (fn, args) of one task: its key
+        spec = args[1][0]  # submit(_call, fn, (spec, demonstrations)): the run's spec
+        self.submitted.append((spec["group"], spec["method"], spec["seed"]))
         return super().submit(fn, *args, **kwargs)
 
 

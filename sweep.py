@@ -1,0 +1,500 @@
+"""Run machinery for many independent runs: a saved-run cache, a pool, a lock, clean stops.
+
+Nothing here knows the paper. A *task* is a named pure function call whose inputs are
+described, as plain JSON data, by its *spec*; its result is a dict of numpy arrays. This
+module runs tasks on any `concurrent.futures.Executor`, saves each result atomically as it
+arrives under a name that carries a digest of its spec, and on the next call reuses a saved
+result only when its spec is equal, the source files it was computed with are unchanged,
+and every array has its expected dtype and shape and is finite. SWEEP.md (beside this
+file) describes the behaviour a user sees; the tests of test_sweep.py check each promise.
+
+    atomic_write, canonical, digest, source_digests   -- files and digests
+    Task, result_file, load_result, run_tasks         -- the saved-run cache
+    pool, lock, interruptible, Interrupted            -- pool, one sweep per folder, signals
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import dataclasses
+import hashlib
+import json
+import numbers
+import os
+import signal
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+# ---------------------------------------------------------------------------------------
+# Files and digests
+# ---------------------------------------------------------------------------------------
+def atomic_write(path, write):
+    """`write(file)` into a temporary file in the same folder, then rename: a reader (or a
+    killed writer) never sees half a file."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are ordinary files
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(data, folders, name):
+    """`data` as indented JSON to `name` in each of `folders`, atomically."""
+    text = json.dumps(data, indent=1).encode()
+    for folder in dict.fromkeys(Path(f) for f in folders):
+        atomic_write(folder / name, lambda f: f.write(text))
+
+
+def canonical(value):
+    """Equal values in one JSON form: numbers by value (1 == 1.0 == np.int64(1)), bools and
+    strings as they are, dicts and sequences element by element; anything else is refused."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, dict):
+        return {str(k): canonical(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [canonical(v) for v in value]
+    raise TypeError(f"spec values must be numbers, strings, bools, None, lists or dicts, "
+                    f"got {type(value).__name__}: {value!r}")
+
+
+def digest(value, length=16):
+    """Hex SHA-256 of the canonical JSON of `value`, cut to `length` characters."""
+    text = json.dumps(canonical(value), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:length]
+
+
+def source_digests(paths):
+    """{file name: SHA-256 of its bytes} for each source file a task runs: a saved result
+    is reused only while every one of them is byte for byte the file it was made with."""
+    return {Path(p).name: hashlib.sha256(Path(p).read_bytes()).hexdigest()[:16] for p in paths}
+
+
+# ---------------------------------------------------------------------------------------
+# The saved-run cache
+# ---------------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """One run: `fn(*args)` returns a dict of arrays; `spec` describes all of its inputs."""
+
+    name: str
+    """Readable file-name prefix, e.g. "pendulum-length__scotil__seed003"."""
+    fn: object
+    """A picklable top-level function."""
+    args: tuple
+    """Its arguments (picklable)."""
+    spec: dict
+    """Everything the result depends on, as plain data; its digest names the saved file."""
+    code: dict
+    """source_digests of the files `fn` runs; a changed file makes the saved result stale."""
+    arrays: dict
+    """name -> (numpy dtype str, shape) of every array the result must hold, e.g.
+    {"return": ("float64", (300,))}, None for a free dimension; checked exactly when a
+    saved result is loaded."""
+
+
+def result_file(results_dir, task):
+    """Where a task's result is saved: its name plus a digest of its spec and code, so runs
+    of different inputs (or code) share a folder without overwriting each other."""
+    return Path(results_dir) / f"{task.name}__{digest([task.spec, task.code], 12)}.npz"
+
+
+def _meta(task):
+    return canonical({"name": task.name, "spec": task.spec, "code": task.code})
+
+
+def load_result(path, task):
+    """A saved result and why it is not usable: (arrays, None) or (None, reason).
+
+    The file must carry the task's spec and code digests and every array of `task.arrays`
+    with exactly that dtype and shape, all finite; anything else is recomputed.
+    """
+    path = Path(path)
+    if not path.exists():
+        return None, "missing"
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            saved = json.loads(str(f["meta"]))
+            arrays = {k: np.array(f[k]) for k in f.files if k != "meta"}
+    except Exception as err:  # any damage: recompute, never trust
+        return None, f"unreadable ({type(err).__name__}: {err})"
+    if saved != _meta(task):
+        return None, "its metadata is for other inputs"
+    for name, (dtype, shape) in task.arrays.items():
+        if name not in arrays:
+            return None, f"array {name!r} is missing"
+        a = arrays[name]
+        fits = len(a.shape) == len(shape) and all(n is None or n == m
+                                                  for n, m in zip(shape, a.shape))
+        if a.dtype != np.dtype(dtype) or not fits:
+            return None, (f"array {name!r} has dtype {a.dtype} and shape {a.shape}, "
+                          f"expected {np.dtype(dtype)} and {tuple(shape)}")
+        if a.dtype.kind in "fc" and not np.all(np.isfinite(a)):
+            return None, f"array {name!r} is not finite"
+    return arrays, None
+
+
+def _why_stale(results_dir, task):
+    """When a task's file is missing: the source files that changed since an earlier result
+    of the same spec was saved (e.g. "smmotil.py changed"), or None if there is none."""
+    for old in sorted(Path(results_dir).glob(f"{task.name}__*.npz")):
+        try:
+            with np.load(old, allow_pickle=False) as f:
+                saved = json.loads(str(f["meta"]))
+        except Exception:
+            continue
+        if saved.get("spec") == canonical(task.spec) and isinstance(saved.get("code"), dict):
+            changed = sorted(k for k in task.code if saved["code"].get(k) != task.code[k])
+            if changed:
+                return ", ".join(changed) + (" changed" if len(changed) > 1 else " changed")
+    return None
+
+
+def run_tasks(tasks, results_dir, executor=None, workers=None, progress=print, score=None):
+    """Load each task's saved result or compute it; save every new result as it arrives.
+
+    Parameters
+    ----------
+    tasks : dict key -> Task
+    results_dir : path-like, a folder this process may write (see `lock`)
+    executor : concurrent.futures.Executor, optional
+        Any Executor (a Dask ``client.get_executor()``, ...); it is not shut down. Default:
+        `pool(workers)`, capped at the number of tasks to compute.
+    progress : callable(str), one line per finished task with elapsed time and ETA
+    score : callable(arrays) -> str, optional, a short summary added to that line
+
+    Returns
+    -------
+    results : dict key -> dict of arrays (tasks that crashed are missing)
+    failures : list of (key, repr(error)), the crashed tasks (the others still run)
+    computed : int, tasks computed by this call
+
+    Raises
+    ------
+    Interrupted
+        On Ctrl-C or SIGTERM (inside `interruptible`): pending tasks are cancelled, the
+        default pool's workers ended, and every finished result is already saved.
+    """
+    results, todo, first = {}, {}, {}
+    for key, task in tasks.items():
+        path = result_file(results_dir, task)
+        if path in first:  # two keys, one run (e.g. a study cell this run does not read)
+            continue
+        first[path] = key
+        saved, reason = load_result(path, task)
+        if saved is not None:
+            results[key] = saved
+            continue
+        if reason == "missing":
+            reason = _why_stale(results_dir, task)
+        if reason is not None:
+            progress(f"recomputing {task.name}: {reason}")
+        todo[key] = task
+    progress(f"{len(first)} runs: {len(first) - len(todo)} already saved, {len(todo)} to "
+             f"compute, in {results_dir}")
+    start = time.perf_counter()
+    done = 0
+
+    def save(key, arrays):
+        nonlocal done
+        task = todo[key]
+        meta = np.array(json.dumps(_meta(task)))
+        atomic_write(result_file(results_dir, task), lambda f: np.savez(f, **arrays, meta=meta))
+        done += 1
+        elapsed = time.perf_counter() - start
+        note = f": {score(arrays)}" if score is not None else ""
+        progress(f"[{done}/{len(todo)}] {task.name}{note} elapsed {elapsed:.0f}s "
+                 f"eta {elapsed / done * (len(todo) - done):.0f}s")
+
+    def where():
+        n_saved = sum(path.exists() for path in first)
+        return f"{n_saved} of {len(first)} runs are saved in {results_dir}"
+
+    fresh, failures = execute({k: (t.fn, t.args) for k, t in todo.items()}, executor,
+                               workers, save, progress, where)
+    results.update(fresh)
+    for key, task in tasks.items():  # keys that share another key's file
+        other = first.get(result_file(results_dir, task))
+        if key not in results and other in results:
+            results[key] = results[other]
+    return results, failures, len(fresh)
+
+
+# ---------------------------------------------------------------------------------------
+# The pool: workers that ignore Ctrl-C, die with the parent and are ended on a stop
+# ---------------------------------------------------------------------------------------
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _watch_parent(parent_pid, first_ppid):
+    """In a pool worker: exit as soon as the sweep's process is gone (however it died)."""
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != first_ppid:  # re-parented: the parent died
+            os._exit(1)
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            os._exit(1)
+
+
+def _worker_init(parent_pid):
+    """Pool worker set-up. The worker was forked with SIGINT and SIGTERM blocked (see
+    `execute`), so no signal reaches it before these lines: Ctrl-C is ignored (the parent
+    ends the workers), SIGTERM ends it at once without Python code (no traceback)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+    threading.Thread(target=_watch_parent, args=(parent_pid, os.getppid()), daemon=True).start()
+
+
+def pool(workers=None):
+    """The default executor: a process pool of `workers` (default: the cores) whose workers
+    die with this process and are ended when a stop interrupts `run_tasks`."""
+    workers = os.cpu_count() if workers is None else check_int("workers", workers, 1)
+    executor = concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, initializer=_worker_init, initargs=(os.getpid(),))
+    executor.ends_with_sweep = True
+    return executor
+
+
+def _end_pool(executor):
+    """Cancel what has not started and end the workers now (not after their runs).
+
+    ProcessPoolExecutor has no public call that ends running workers before Python 3.14
+    (``terminate_workers``), so the worker processes are read from its ``_processes``.
+    """
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        p.terminate()
+    for p in processes:
+        p.join(timeout=3)
+        if p.is_alive():
+            p.kill()
+
+
+def _call(fn, args):
+    return fn(*args)
+
+
+def execute(calls, executor, workers, on_result, progress, where):
+    """Run `calls` (key -> (fn, args)) on `executor` (default: `pool(workers)` capped at the
+    number of calls) and hand each success to `on_result(key, result)` in this process as
+    it finishes; a crash is reported and the others go on. Returns (results, failures).
+    On a stop, raises Interrupted whose message includes `where()`."""
+    results, failures = {}, []
+    if not calls:
+        return results, failures
+    own = executor is None
+    if own:
+        executor = pool(min(workers or os.cpu_count(), len(calls)))
+    futures = {}
+    try:
+        # Workers are forked during submit: block the stop signals meanwhile, so a worker
+        # never starts with this process's handlers (it would print a traceback).
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        try:
+            for key, (fn, args) in calls.items():
+                futures[executor.submit(_call, fn, args)] = key
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        for fut in concurrent.futures.as_completed(futures):
+            key = futures[fut]
+            try:
+                result = fut.result()
+            except Exception as err:  # one crash must not lose the others
+                failures.append((key, repr(err)))
+                progress(f"FAILED {key}: {err!r}")
+                continue
+            results[key] = result
+            on_result(key, result)
+    except KeyboardInterrupt as err:
+        for fut in futures:
+            fut.cancel()
+        if getattr(executor, "ends_with_sweep", False):
+            _end_pool(executor)
+        raise Interrupted(_signum(err), f"{where()}; run the same command again to "
+                          f"resume") from None
+    finally:
+        if own:
+            executor.shutdown(wait=True)
+    return results, failures
+
+
+# ---------------------------------------------------------------------------------------
+# One sweep per folder, and one way to stop
+# ---------------------------------------------------------------------------------------
+_HELD = set()
+"""Lock files this process holds: `lock` nests within one process."""
+
+
+@contextlib.contextmanager
+def lock(results_dir, progress=print):
+    """Hold `results_dir` for this process (an flock, released when the process dies);
+    a second sweep on it is refused with RuntimeError naming the holder's PID. Nested
+    calls in the process that holds it pass through."""
+    import fcntl
+
+    path = (Path(results_dir) / ".sweep.lock").resolve()
+    if path in _HELD:  # this process holds it already (a study inside a locked command)
+        yield
+        return
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            raise RuntimeError(f"another sweep (process {holder}) is running in {results_dir}; "
+                               f"wait for it to finish or use another results dir") from None
+        left = os.pread(fd, 64, 0).decode(errors="replace").strip()
+        if left:
+            progress(f"taking over the lock of {results_dir} left by process {left}, "
+                     f"which has ended")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        for tmp in Path(results_dir).glob("*.tmp"):  # half-written by a killed sweep
+            tmp.unlink()
+        _HELD.add(path)
+        try:
+            yield
+        finally:
+            _HELD.discard(path)
+            os.ftruncate(fd, 0)  # only a killed process leaves its pid behind
+    finally:
+        os.close(fd)
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM stopped the command; `signum` says which, the message what is kept."""
+
+    def __init__(self, signum, message="stopped"):
+        super().__init__(f"interrupted ({signal.Signals(signum).name}): {message}")
+        self.signum = int(signum)
+
+    @property
+    def exit_code(self):
+        """The shell's convention: 128 + the signal number (130 for SIGINT, 143 for SIGTERM)."""
+        return 128 + self.signum
+
+
+def _signum(err):
+    """The signal behind a KeyboardInterrupt: the one `_first_signal` recorded, else SIGINT."""
+    if isinstance(err, Interrupted):
+        return err.signum
+    return err.args[0] if err.args and isinstance(err.args[0], int) else signal.SIGINT
+
+
+def _first_signal(signum, frame):
+    """SIGINT/SIGTERM handler: raise KeyboardInterrupt(signum) once; any further signal
+    exits at once with 128 + signum, without running Python code that could print."""
+    def exit_now(second, _frame):
+        os._exit(128 + second)
+
+    for s in _STOP_SIGNALS:
+        signal.signal(s, exit_now)
+    raise KeyboardInterrupt(signum)
+
+
+@contextlib.contextmanager
+def interruptible():
+    """The whole command's one stop path: inside, SIGINT and SIGTERM raise `Interrupted`
+    (from any phase: checks, runs, summary, figures), a second signal exits at once.
+
+    The caller prints the message and exits with `exit_code`. Used in the main thread of
+    a command; the handlers stay installed after a stop, since the process is ending.
+    """
+    previous = {s: signal.signal(s, _first_signal) for s in _STOP_SIGNALS}
+    stopped = False
+    try:
+        yield
+    except KeyboardInterrupt as err:
+        stopped = True
+        if isinstance(err, Interrupted):
+            raise
+        raise Interrupted(_signum(err), "nothing was half-written; run the same command "
+                          "again to resume") from None
+    finally:
+        if not stopped:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+
+
+def check_int(name, value, minimum):
+    """`value` as an int >= `minimum` (bools refused), else TypeError/ValueError naming it."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an int >= {minimum}, got {value!r} "
+                        f"({type(value).__name__})")
+    if value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_writable(name, folder):
+    """Create `folder` if needed and check that a file can be written in it (before any
+    work starts); ValueError naming `name` otherwise."""
+    if not isinstance(folder, (str, os.PathLike)):
+        raise TypeError(f"{name} must be a path (str or pathlib.Path), got "
+                        f"{type(folder).__name__}")
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.NamedTemporaryFile(dir=folder).close()
+    except OSError as err:
+        raise ValueError(f"{name} {folder} cannot be written: {err}") from None
+    return folder
+
+
+def check_real(name, value):
+    """A finite real number (bools refused), else TypeError naming it."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
+        raise TypeError(f"{name} must be a finite real number, got {value!r}")
+
+
+def check_choice(name, value, allowed):
+    """`value` if it is one of the strings `allowed`, else ValueError naming it."""
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+def check_names(name, values, allowed):
+    """A non-empty list of distinct names from `allowed` (a lone string is refused)."""
+    if isinstance(values, (str, bytes)) or not isinstance(values, (list, tuple)):
+        raise TypeError(f"{name} must be a list of names from {list(allowed)}, got {values!r}")
+    for v in values:
+        check_choice(name, v, allowed)
+    if not values or len(set(values)) != len(values):
+        raise ValueError(f"{name} must be non-empty and without repeats, got {list(values)}")
+    return list(values)
+
+
+def check_seeds(name, seeds):
+    """An int n (seeds 0..n-1) or a list/tuple of distinct ints >= 0, as a list."""
+    if isinstance(seeds, numbers.Integral) and not isinstance(seeds, bool):
+        return list(range(check_int(name, seeds, 1)))
+    if not isinstance(seeds, (list, tuple, range)):
+        raise TypeError(f"{name} must be an int >= 1 or a list of distinct ints >= 0, got "
+                        f"{seeds!r} ({type(seeds).__name__})")
+    seeds = [check_int(name, s, 0) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"{name} must be non-empty and without repeats (a repeated seed "
+                         f"would be counted twice), got {seeds}")
+    return seeds
