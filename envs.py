@@ -440,9 +440,8 @@ class Pendulum(_Env):
         theta, theta_dot = state
         u = _clip(self._torques[action], -self.max_torque, self.max_torque)
         wrapped = (theta + math.pi) % (2.0 * math.pi) - math.pi          # in [-π, π)
-        # squares as products, like NumPy's x**2 in Gymnasium: pow can be 1 ulp off
-        cost = (wrapped * wrapped + self.speed_cost * (theta_dot * theta_dot)
-                + self.torque_cost * (u * u))
+        # squares as ** (libm pow), as Gymnasium's Pendulum: x * x can differ in the last bit
+        cost = wrapped**2 + self.speed_cost * theta_dot**2 + self.torque_cost * u**2
         theta_acc = self.gravity_coefficient * math.sin(theta) + self.torque_coefficient * u
         free_theta_dot = theta_dot + theta_acc * self.dt                  # before the clip
         new_theta_dot = _clip(free_theta_dot, -self.max_speed, self.max_speed)
@@ -572,8 +571,9 @@ class CartPole(_Env):
         force = self.force_mag if action == 1 else -self.force_mag
         total_mass, polemass_length = self.total_mass, self.polemass_length
         cos_t, sin_t = math.cos(theta), math.sin(theta)
+        # squares as products, as Gymnasium's CartPole (np.square): pow can differ in the last bit
         temp = (force + polemass_length * (theta_dot * theta_dot) * sin_t) / total_mass
-        theta_acc = (self._gravity * sin_t - cos_t * temp) / (   # squares as in Pendulum
+        theta_acc = (self._gravity * sin_t - cos_t * temp) / (   # np.square in Gymnasium
             self._length * (4.0 / 3.0 - self._masspole * (cos_t * cos_t) / total_mass))
         x_acc = temp - polemass_length * theta_acc * cos_t / total_mass
         # explicit Euler: every position moves with its pre-step velocity

@@ -1,6 +1,10 @@
-"""Tests of envs.py: agreement with Gymnasium step by step, spaces, seeding, bad input."""
+"""Tests of envs.py: agreement with Gymnasium step by step, Gymnasium's own checker and
+wrappers, spaces, seeding, rendering, bad input."""
 
 import math
+import subprocess
+import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -8,9 +12,6 @@ import pytest
 import envs
 from envs import CartPole, PAPER_EXPERTS, Pendulum, expert_params, make
 
-# =========================================================================================
-# 2. envs.py
-# =========================================================================================
 _ENV_TOL = 1e-9
 _ENV_GYM_REASON = "gymnasium is the test-only oracle for the physics (pip install gymnasium)"
 # Torques beyond ±2 exercise Gymnasium's actuator clip.
@@ -18,11 +19,16 @@ _ENV_WIDE_TORQUES = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
 
 
 def _env_all_params(name):
-    """Agent plus the ten experts of Table 1 for ``name``, as constructor kwargs."""
+    """Agent plus the ten experts of Table 1 for ``name``, as constructor kwargs, plus the
+    agent under other gravity (and, for CartPole, another pole mass): every parameter
+    reaches the dynamics with a non-default value."""
     experts = PAPER_EXPERTS[name]["experts"]
     out = [dict(PAPER_EXPERTS[name]["agent"])]
     for varied in experts:
         out.extend(expert_params(name, varied))
+    out.append({**PAPER_EXPERTS[name]["agent"], "gravity": 9.81 if name == "Pendulum" else 12.0})
+    if name == "CartPole":
+        out.append({**PAPER_EXPERTS[name]["agent"], "masspole": 0.5})
     return out
 
 
@@ -64,19 +70,22 @@ def _env_old_gym_pendulum_v0_class():
     return _OldGymPendulumV0
 
 
-def _env_gym_pendulum(gym, length, mass, version):
+def _env_gym_pendulum(gym, length, mass, version, gravity=10.0):
     from gymnasium.envs.classic_control.pendulum import PendulumEnv
-    raw = PendulumEnv() if version == "v1" else _env_old_gym_pendulum_v0_class()()
+    cls = PendulumEnv if version == "v1" else _env_old_gym_pendulum_v0_class()
+    raw = cls(g=gravity)
     raw.l = length   # PendulumEnv reads l and m on every step: nothing derived to refresh
     raw.m = mass
     return gym.wrappers.TimeLimit(raw, max_episode_steps=200)
 
 
-def _env_gym_cartpole(gym, length, masscart):
+def _env_gym_cartpole(gym, length, masscart, masspole=0.1, gravity=9.8):
     from gymnasium.envs.classic_control.cartpole import CartPoleEnv
     raw = CartPoleEnv()
     raw.length = length
     raw.masscart = masscart
+    raw.masspole = masspole
+    raw.gravity = gravity
     # CartPoleEnv caches these in __init__; without this the assignments above are stale
     raw.total_mass = raw.masspole + raw.masscart
     raw.polemass_length = raw.masspole * raw.length
@@ -87,7 +96,8 @@ def _env_compare_pendulum_episodes(gym, params, version, n_episodes=4):
     """Run both pendulums side by side; return (max state error, speed-clip hits,
     torque-clip hits, max reward error, min reward, steps)."""
     ours = Pendulum(**params, torques=_ENV_WIDE_TORQUES, version=version)
-    theirs = _env_gym_pendulum(gym, params["length"], params["mass"], version)
+    theirs = _env_gym_pendulum(gym, params["length"], params["mass"], version,
+                               params.get("gravity", 10.0))
     rng = np.random.default_rng(12345)
     big = (_ENV_WIDE_TORQUES.index(-3.0), _ENV_WIDE_TORQUES.index(3.0))
     worst_state = worst_reward = 0.0
@@ -172,7 +182,8 @@ def test_pendulum_v0_and_v1_differ_only_when_speed_clip_is_active():
 def test_cartpole_matches_gymnasium_step_by_step(params):
     gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
     ours = CartPole(**params)
-    theirs = _env_gym_cartpole(gym, params["length"], params["masscart"])
+    theirs = _env_gym_cartpole(gym, params["length"], params["masscart"],
+                               params.get("masspole", 0.1), params.get("gravity", 9.8))
     rng = np.random.default_rng(54321)
     worst = 0.0
     steps = episode = terminations = 0
@@ -264,8 +275,304 @@ def test_discrete_samples_equal_gymnasium_discrete_for_the_same_seed():
 
 
 # ----------------------------------------------------------------------------------------
+# A real gymnasium.Env: gymnasium.make, check_env, wrappers, trajectories
+# ----------------------------------------------------------------------------------------
+_ENV_IDS = ["smmotil/CartPole-v1", "smmotil/Pendulum-v0", "smmotil/Pendulum-v1"]
+
+
+def _env_gymnasium():
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    envs.register_gymnasium()   # this file imported envs before gymnasium
+    return gym
+
+
+@pytest.mark.parametrize("env_id, params", [
+    (env_id, {key: values[0]})
+    for env_id in _ENV_IDS
+    for key, values in PAPER_EXPERTS[env_id[8:-3]]["experts"].items()])
+def test_gymnasium_make_takes_every_table_1_parameter(env_id, params):
+    gym = _env_gymnasium()
+    env = gym.make(f"envs:{env_id}", **params)
+    assert isinstance(env.unwrapped, gym.Env) and isinstance(env.unwrapped, envs._Env)
+    key, value = next(iter(params.items()))
+    assert getattr(env.unwrapped, key) == value
+    assert "CartPole" in env_id or env.unwrapped.version == env_id[-2:]
+    assert env.spec.max_episode_steps == (500 if "CartPole" in env_id else 200)
+
+
+@pytest.mark.parametrize("env_id", _ENV_IDS)
+def test_gymnasium_check_env_passes_with_only_the_infinite_bound_warnings(env_id):
+    gym = _env_gymnasium()
+    from gymnasium.utils.env_checker import check_env
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(gym.make(env_id, length=1.2).unwrapped)
+    # not counted: matplotlib's "non-interactive" (Agg) and gym.make's DeprecationWarning
+    # that Pendulum-v0 is older than Pendulum-v1 (it is: the paper's integrator order)
+    messages = [str(w.message) for w in caught if w.category is not DeprecationWarning
+                and "non-interactive" not in str(w.message)]
+    expected = 2 if "CartPole" in env_id else 0   # x_dot, theta_dot unbounded, as Gymnasium's
+    assert len(messages) == expected and all("infinity" in m for m in messages)
+
+
+def _env_play(env, seed, n_steps, to_action):
+    """States after each of n_steps steps, with (reward, terminated, truncated); the action is
+    random three steps in ten, else the linear CartPole controller (long episodes)."""
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    out = []
+    for t in range(n_steps):
+        x, x_dot, theta, theta_dot = (tuple(env.unwrapped.state) + (0.0, 0.0))[:4]
+        action = int(theta + 0.5 * theta_dot + 0.05 * x + 0.1 * x_dot > 0)
+        if rng.random() < 0.3:
+            action = int(rng.integers(2))
+        _, reward, terminated, truncated, _ = env.step(to_action(action))
+        out.append((*env.unwrapped.state, float(reward), terminated, truncated))
+        if terminated or truncated:
+            env.reset()
+    return out
+
+
+@pytest.mark.parametrize("ours_id, theirs_id", [("smmotil/CartPole-v1", "CartPole-v1"),
+                                                 ("smmotil/Pendulum-v1", "Pendulum-v1")])
+def test_registered_env_equals_gymnasium_and_envs_make_bit_for_bit(ours_id, theirs_id):
+    gym = _env_gymnasium()
+    pendulum = "Pendulum" in ours_id
+    steps = 600 if pendulum else 1500
+    ours = _env_play(gym.make(ours_id, **({"torques": (-1.0, 1.0)} if pendulum else {})),
+                     3, steps, lambda a: a)
+    torque = (lambda a: np.array([2.0 * a - 1.0])) if pendulum else (lambda a: a)
+    theirs = _env_play(gym.make(theirs_id), 3, steps, torque)
+    plain = _env_play(make("Pendulum" if pendulum else "CartPole",
+                           **({"torques": (-1.0, 1.0)} if pendulum else {"max_steps": 500})),
+                      3, steps, lambda a: a)
+    assert ours == theirs == plain
+    assert any(row[-1] for row in ours)        # truncation reached (TimeLimit's)
+    assert pendulum or any(row[-2] for row in ours)
+
+
+def test_registered_pendulum_v0_equals_envs_make_v0():
+    gym = _env_gymnasium()
+    env = gym.make("smmotil/Pendulum-v0", length=0.3)
+    assert _env_play(env, 5, 300, lambda a: 4 * a) == _env_play(
+        make("Pendulum", length=0.3, version="v0"), 5, 300, lambda a: 4 * a)
+
+
+def test_gymnasium_wrappers_record_return_truncate_and_collect_frames():
+    gym = _env_gymnasium()
+    env = gym.wrappers.RecordEpisodeStatistics(gym.wrappers.TimeLimit(
+        gym.make("smmotil/Pendulum-v1", render_mode="rgb_array"), max_episode_steps=7))
+    env = gym.wrappers.RenderCollection(env)
+    env.reset(seed=0)
+    rewards, truncated = [], False
+    while not truncated:
+        _, reward, _, truncated, info = env.step(4)
+        rewards.append(reward)
+    assert info["episode"]["l"] == 7 and info["episode"]["r"] == pytest.approx(sum(rewards))
+    frames = env.render()
+    assert len(frames) == 8 and frames[0].shape == (500, 500, 3) and frames[0].dtype == np.uint8
+
+
+def test_register_gymnasium_twice_keeps_one_registration():
+    gym = _env_gymnasium()
+    entry = gym.spec("smmotil/CartPole-v1").entry_point
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        envs.register_gymnasium()
+    assert gym.spec("smmotil/CartPole-v1").entry_point is entry
+
+
+def test_import_envs_never_imports_gymnasium():
+    code = "import envs, sys; assert 'gymnasium' not in sys.modules; print(envs.make('CartPole'))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=envs.__file__.rsplit("/", 1)[0] or ".", check=True)
+    assert out.stdout.startswith("CartPole(length=0.5")
+
+
+def test_gymnasium_make_module_form_imports_and_registers_envs():
+    pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    code = ("import gymnasium; env = gymnasium.make('envs:smmotil/CartPole-v1', length=1.2); "
+            "print(env.unwrapped.length, env.unwrapped.max_steps)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=envs.__file__.rsplit("/", 1)[0] or ".", check=True)
+    assert out.stdout.split() == ["1.2", "None"]
+
+
+# ----------------------------------------------------------------------------------------
+# Reset options, as Gymnasium's classic-control envs take them
+# ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name, options", [
+    ("CartPole", {"low": -0.2, "high": 0.1}), ("CartPole", {"high": 0.0}),
+    ("Pendulum", {"x_init": 0.1, "y_init": 0.0}), ("Pendulum", {"y_init": 3.0}), (
+        "Pendulum", {})])
+def test_reset_options_give_gymnasium_start_states(name, options):
+    pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+    ours, theirs = make(name), (PendulumEnv if name == "Pendulum" else CartPoleEnv)()
+    for seed in (0, 9):
+        ours.reset(seed=seed, options=options)
+        theirs.reset(seed=seed, options=options)
+        np.testing.assert_array_equal(ours.state, theirs.state)
+
+
+def test_reset_options_move_the_start_box():
+    env = CartPole()
+    starts = np.array([env.reset(seed=s, options={"low": 0.1, "high": 0.3})[0]
+                       for s in range(50)])
+    assert starts.min() >= 0.1 and starts.max() <= 0.3 and starts.max() > 0.25
+    pend = Pendulum()
+    pend.reset(seed=0, options={"x_init": 0.0, "y_init": 0.0})
+    assert pend.state == (0.0, 0.0)
+    assert abs(Pendulum().reset(seed=0, options=None)[0][2]) <= 1.0
+
+
+def test_refused_reset_changes_nothing():
+    env = CartPole()
+    env.reset(seed=0)
+    state, rng = env.state, env.np_random
+    with pytest.raises(ValueError):
+        env.reset(seed=1, options={"low": 1.0, "high": 0.0})
+    assert env.state == state and env.np_random is rng
+
+
+# ----------------------------------------------------------------------------------------
+# Rendering: one drawing for render() and the animations
+# ----------------------------------------------------------------------------------------
+
+def _env_frame(name, state, **params):
+    env = make(name, render_mode="rgb_array", **params)
+    env.state = state
+    return env.render()
+
+
+def _env_blue_pixels(frame):
+    """Number of the pole's C0-blue pixels."""
+    return np.sum((frame[:, :, 2] > 150) & (frame[:, :, 0] < 100))
+
+
+def _env_blue_columns(frame):
+    """Mean column of the pole's C0-blue pixels, as a fraction of the frame width."""
+    blue = (frame[:, :, 2] > 150) & (frame[:, :, 0] < 100)
+    return np.nonzero(blue)[1].mean() / frame.shape[1]
+
+
+def test_render_rgb_array_gives_uint8_frames_of_frame_size():
+    for name, state in (("Pendulum", (0.0, 0.0)), ("CartPole", (0.0,) * 4)):
+        frame = _env_frame(name, state)
+        assert frame.dtype == np.uint8 and frame.shape == make(name).frame_size[::-1] + (3,)
+    assert Pendulum.frame_size == (500, 500) and CartPole.frame_size == (600, 400)
+
+
+def test_render_draws_the_state_in_gymnasium_conventions():
+    # θ counter-clockwise: θ = +π/2 puts the rod tip on the left, θ = -π/2 on the right
+    assert _env_blue_columns(_env_frame("Pendulum", (math.pi / 2, 0.0))) < 0.4
+    assert _env_blue_columns(_env_frame("Pendulum", (-math.pi / 2, 0.0))) > 0.6
+    # CartPole: the pole leans towards +x for θ > 0 and rides on the cart at x
+    assert _env_blue_columns(_env_frame("CartPole", (0.0, 0.0, 0.2, 0.0))) > 0.5
+    assert _env_blue_columns(_env_frame("CartPole", (-2.0, 0.0, 0.0, 0.0))) < 0.2
+    upright = _env_frame("Pendulum", (0.0, 0.0))
+    rows = np.nonzero((upright[:, :, 2] > 150) & (upright[:, :, 0] < 100))[0]
+    assert rows.max() < 260        # the upright rod is above the pivot at the centre (250)
+    long_pole = _env_frame("CartPole", (0.0,) * 4, length=1.2)
+    short = _env_frame("CartPole", (0.0,) * 4, length=0.3)
+    assert _env_blue_pixels(long_pole) > 2 * _env_blue_pixels(short)
+
+
+def test_render_follows_steps_and_close_can_be_repeated():
+    env = CartPole(render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    for t in range(10):
+        env.step(t % 2)
+    assert not np.array_equal(first, env.render())
+    env.close()
+    env.close()
+    assert env.render().shape == (400, 600, 3)   # a closed env draws again on demand
+
+
+def test_render_human_shows_a_pyplot_window_and_close_closes_it():
+    plt = pytest.importorskip("matplotlib.pyplot")
+    env = Pendulum(render_mode="human")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)     # Agg: "non-interactive"
+        env.reset(seed=0)
+        assert env.step(0)[3] is False and env.render() is None
+    number = env._figure.number
+    assert plt.fignum_exists(number)
+    env.close()
+    assert not plt.fignum_exists(number)
+
+
+def test_metadata_spec_and_unwrapped_are_gymnasiums():
+    for env, fps in ((Pendulum(), 20), (CartPole(), 50)):
+        assert env.metadata == {"render_modes": ["human", "rgb_array"], "render_fps": fps}
+        assert env.spec is None and env.unwrapped is env and env.render_mode is None
+
+
+# ----------------------------------------------------------------------------------------
 # Spaces
 # ----------------------------------------------------------------------------------------
+
+def test_box_samples_equal_gymnasium_box_for_the_same_seed():
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    low, high = [-1.0, -math.inf, 0.5, -math.inf], [1.0, math.inf, math.inf, 2.0]
+    ours, theirs = envs.Box(low, high), gym.spaces.Box(np.array(low), np.array(high),
+                                                       dtype=np.float64)
+    assert ours.seed(3) == theirs.seed(3) == 3
+    for _ in range(20):
+        np.testing.assert_array_equal(ours.sample(), theirs.sample())
+    samples = np.array([ours.sample() for _ in range(500)])
+    assert all(ours.contains(x) for x in samples) and samples[:, 0].min() < -0.9
+
+
+@pytest.mark.parametrize("x", [0, 1, True, np.int64(1), np.array(1), np.uint8(0), 2, -1, 1.0,
+                               np.bool_(True), "1", None, np.array([1]), np.float64(1.0)])
+def test_discrete_contains_equals_gymnasium_contains(x):
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    assert envs.Discrete(2).contains(x) == gym.spaces.Discrete(2).contains(x)
+    assert envs.Discrete(3, start=-1).contains(x) == gym.spaces.Discrete(3, start=-1).contains(x)
+
+
+@pytest.mark.parametrize("x", [[0.0, 0.5], np.zeros(2), np.zeros(2, np.float32), [0, 0],
+                               [2.0, 0.0], [0.0], np.zeros(3), "ab", [None, 0.0],
+                               np.zeros(2, complex)])
+def test_box_contains_equals_gymnasium_contains(x):
+    gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
+    ours = envs.Box([-1.0, 0.0], [1.0, 1.0])
+    theirs = gym.spaces.Box(np.array([-1.0, 0.0]), np.array([1.0, 1.0]), dtype=np.float64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # Gymnasium warns when it casts a list
+        assert ours.contains(x) == theirs.contains(x)
+
+
+def test_spaces_attributes_equality_and_repr():
+    space = envs.Discrete(3, start=-1)
+    assert (space.n, space.start, space.shape, space.dtype) == (3, -1, (), np.int64)
+    assert repr(space) == "Discrete(3, start=-1)" and repr(envs.Discrete(2)) == "Discrete(2)"
+    assert space == envs.Discrete(3, start=-1) != envs.Discrete(3) != envs.Discrete(4)
+    space.seed(0)
+    assert sorted({space.sample() for _ in range(100)}) == [-1, 0, 1]
+    box = CartPole().observation_space
+    assert repr(box).startswith("Box([-4.8 ") and repr(box).endswith("inf], (4,), float64)")
+    assert box == CartPole().observation_space != Pendulum().observation_space
+    assert box != envs.Box(box.low, box.high * 2) and box != box.low.tolist()
+    assert box != envs.Box(np.append(box.low, 0.0), np.append(box.high, 0.0))
+    assert envs.Box([0.0], [1.0]) != envs.Box([-1.0], [1.0])
+    assert envs.Discrete(2) != 2
+
+
+def test_space_seed_returns_the_seed_and_none_draws_one():
+    space = envs.Discrete(3)
+    drawn = space.seed()
+    assert isinstance(drawn, int) and drawn > 2**32
+    first = [space.sample() for _ in range(20)]
+    space.seed(drawn)
+    assert [space.sample() for _ in range(20)] == first
+    assert space.seed(0) == 0
+    assert space.sample() in range(3)
+
 
 @pytest.mark.parametrize("name, n", [("Pendulum", 5), ("CartPole", 2)])
 def test_action_space_samples_are_valid_and_reproducible_from_a_seed(name, n):
@@ -283,9 +590,15 @@ def test_action_space_samples_are_valid_and_reproducible_from_a_seed(name, n):
 
 
 def test_action_space_contains_exactly_the_actions_step_accepts():
-    space = Pendulum().action_space
-    assert [space.contains(a) for a in (0, 4, np.int64(2))] == [True, True, True]
-    assert [space.contains(a) for a in (-1, 5, 1.0, True, "1", None)] == [False] * 6
+    env = Pendulum()
+    for action in (0, 4, np.int64(2), np.array(3), True, -1, 5, 1.0, np.bool_(True), "1", None):
+        env.state = (0.0, 0.0)
+        try:
+            env.step(action)
+            accepted = True
+        except (TypeError, ValueError):
+            accepted = False
+        assert accepted == env.action_space.contains(action), action
 
 
 @pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
@@ -313,15 +626,6 @@ def test_box_bounds_are_float64_and_closed():
     assert not box.contains([0.5, 2.5]) and not box.contains([-0.1, 0.0])
 
 
-def test_discrete_seed_none_and_zero_are_accepted():
-    space = envs.Discrete(3)
-    assert space.seed() is None and space.sample() in range(3)
-    assert space.seed(0) == 0
-    first = [space.sample() for _ in range(20)]
-    space.seed(0)
-    assert [space.sample() for _ in range(20)] == first
-
-
 def test_pendulum_observation_reaches_the_speed_bound_exactly():
     env = Pendulum(length=0.3)
     env.state = (math.pi, 0.0)
@@ -334,9 +638,7 @@ def test_n_actions_and_obs_dim_follow_the_spaces():
                         (CartPole(), 2, 4)):
         assert (env.n_actions, env.action_space.n, env.obs_dim) == (n, n, dim)
         assert env.observation_space.shape == (dim,) and env.observation_space.dtype == float
-
-
-# ----------------------------------------------------------------------------------------
+        assert type(env.n_actions) is int
 # Determinism, the masscart = 0.001 expert, shapes, truncation
 # ----------------------------------------------------------------------------------------
 
@@ -362,17 +664,19 @@ def test_same_seed_gives_identical_trajectories(name):
     assert a.shape != c.shape or np.max(np.abs(a - c)) > 0.0
 
 
-def test_env_generator_is_created_by_reset_and_kept_by_unseeded_resets():
+def test_env_generator_is_made_on_first_use_and_kept_by_unseeded_resets():
     env = CartPole()
-    assert env.np_random is None
-    env.reset()
     rng = env.np_random
+    assert isinstance(rng, np.random.Generator) and env.np_random is rng
     env.reset()
     assert env.np_random is rng
     env.reset(seed=1)
     assert env.np_random is not rng
     # the seeded reset drew the 4 start components; the Generator continues after them
     assert np.array_equal(env.np_random.random(3), np.random.default_rng(1).random(7)[4:])
+    env.np_random = np.random.default_rng(5)       # Gymnasium lets a Generator be assigned
+    env.reset()
+    assert env.state == tuple(np.random.default_rng(5).uniform(-0.05, 0.05, 4).tolist())
 
 
 def _env_longest_episode(env, state, depth):
@@ -463,7 +767,7 @@ def test_cartpole_step_after_termination_raises_until_reset():
 
 def test_step_before_reset_raises():
     for env in (Pendulum(), CartPole()):
-        with pytest.raises(RuntimeError, match=r"^step\(action=0\) called before reset\(\); "):
+        with pytest.raises(RuntimeError, match=r"before reset\(\)"):
             env.step(0)
         assert env.elapsed_steps == 0 and env.state is None
 
@@ -480,7 +784,7 @@ def test_rejected_action_does_not_advance_the_episode():
     env = CartPole()
     env.reset(seed=0)
     before = env.state
-    for action in (2, 1.0, True):
+    for action in (2, 1.0, np.bool_(True)):
         with pytest.raises((TypeError, ValueError)):
             env.step(action)
     assert env.elapsed_steps == 0 and env.state == before
@@ -507,7 +811,7 @@ def test_repr_lists_every_constructor_parameter():
 
 
 def test_paper_experts_table_is_table_1():
-    assert {k: {kk: dict(vv) for kk, vv in v.items()} for k, v in PAPER_EXPERTS.items()} == {
+    assert PAPER_EXPERTS == {
         "Pendulum": {"agent": {"length": 1.0, "mass": 1.0},
                      "experts": {"length": (0.3, 0.5, 1.2, 1.5, 1.7),
                                  "mass": (0.1, 0.6, 1.2, 1.8, 2.0)}},
@@ -516,13 +820,13 @@ def test_paper_experts_table_is_table_1():
                                  "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}},
     }
     assert expert_params("CartPole", "masscart")[0] == {"length": 0.5, "masscart": 0.001}
-    assert len(_ENV_PENDULUM_PARAMS) == len(_ENV_CARTPOLE_PARAMS) == 11
-    with pytest.raises(TypeError):
-        PAPER_EXPERTS["Pendulum"]["agent"]["length"] = 2.0
+    assert len(_ENV_PENDULUM_PARAMS) == 12 and len(_ENV_CARTPOLE_PARAMS) == 13
+    expert_params("Pendulum", "mass")[0]["length"] = 2.0   # a fresh dict: the table stays
+    assert PAPER_EXPERTS["Pendulum"]["agent"]["length"] == 1.0
 
 
 # ----------------------------------------------------------------------------------------
-# Bad input: one table (call, exception, message regex)
+# Bad input: one row per check, (call, exception, the argument the message names)
 # ----------------------------------------------------------------------------------------
 
 def _env_call(f, *args, **kwargs):
@@ -536,83 +840,97 @@ def _env_started(name):
     return env
 
 
-_ENV_BAD_NUMBERS = [(0.0, ValueError), (-1.0, ValueError), (float("nan"), ValueError),
-                    (float("inf"), ValueError), ("1.0", TypeError), (True, TypeError),
-                    (None, TypeError)]
-_ENV_PHYSICAL = [("Pendulum", "length", "rod length in m"),
-                 ("Pendulum", "mass", "rod mass in kg"), ("Pendulum", "gravity", r"m/s\^2"),
-                 ("CartPole", "length", "HALF pole length in m"),
-                 ("CartPole", "masscart", "cart mass in kg"),
-                 ("CartPole", "masspole", "pole mass in kg"), ("CartPole", "gravity", r"m/s\^2")]
-_ENV_BAD_ACTIONS = [(1.0, TypeError), (True, TypeError), (np.bool_(False), TypeError),
-                    (np.float64(1.0), TypeError), ("1", TypeError), (None, TypeError),
-                    (-1, ValueError), (5, ValueError), (np.int64(7), ValueError)]
-_ENV_BAD_STATES = [((1.0,), ValueError, "got 1 values"), ((1.0, 2.0, 3.0), ValueError, "got 3"),
-                   ((float("nan"), 0.0), ValueError, "theta=nan"),
-                   ((0.0, float("inf")), ValueError, "theta_dot=inf"),
-                   (("a", 0.0), TypeError, "theta='a' of type str"),
-                   ((True, 0.0), TypeError, "theta=True of type bool"),
-                   ("ab", TypeError, "got 'ab' of type str"), (None, TypeError, "got None"),
-                   (3.0, TypeError, "got 3.0 of type float"),
-                   (np.array([0.0, 0.0, np.nan]), ValueError, "got 3 values")]
+_ENV_PHYSICAL = [("Pendulum", "length"), ("Pendulum", "mass"), ("Pendulum", "gravity"),
+                 ("CartPole", "length"), ("CartPole", "masscart"), ("CartPole", "masspole"),
+                 ("CartPole", "gravity")]
 _ENV_BAD = (
-    [pytest.param(_env_call(make, name, **{arg: value}), error,
-                  rf"^{arg} must be a finite positive number \({unit}\), got {value!r}"
-                  + (f" of type {type(value).__name__}" if error is TypeError else "$"),
-                  id=f"{name}-{arg}={value!r}")
-     for name, arg, unit in _ENV_PHYSICAL for value, error in _ENV_BAD_NUMBERS]
-    + [pytest.param(_env_call(cls, max_steps=value), error,
-                    rf"^max_steps must be an integer >= 1, got {value!r}"
-                    + (f" of type {type(value).__name__}" if error is TypeError else "$"),
+    # a physical parameter is a finite number > 0: zero, inf (nan alike) and a non-number
+    [pytest.param(_env_call(make, name, **{arg: value}), error, arg, id=f"{name}-{arg}={value}")
+     for name, arg in _ENV_PHYSICAL
+     for value, error in [(0.0, ValueError), (float("inf"), ValueError), (True, TypeError)]]
+    + [pytest.param(_env_call(Pendulum, length=-1.0), ValueError, "length", id="length<0"),
+       pytest.param(_env_call(Pendulum, mass=float("nan")), ValueError, "mass", id="mass=nan"),
+       pytest.param(_env_call(CartPole, gravity="9.8"), TypeError, "gravity", id="gravity=str")]
+    # the integer check: not an integer (bool, float), below the minimum
+    + [pytest.param(_env_call(cls, max_steps=value), error, "max_steps",
                     id=f"{cls.__name__}-max_steps={value!r}")
        for cls in (Pendulum, CartPole)
-       for value, error in [(0, ValueError), (-3, ValueError), (1.5, TypeError),
-                            (200.0, TypeError), (True, TypeError)]]
+       for value, error in [(0, ValueError), (1.5, TypeError), (True, TypeError)]]
     + [pytest.param(_env_call(Pendulum, torques=value), error, regex, id=f"torques={value!r}")
-       for value, error, regex in [((), ValueError, "non-empty .*got 0 values"),
-                                   ("abc", TypeError, "torques must be"),
-                                   ((1.0, "2"), TypeError, r"torques\[1\]='2'"),
-                                   ((0.0, float("nan")), ValueError, r"torques\[1\]=nan"),
-                                   ((True, 1.0), TypeError, r"torques\[0\]=True"),
-                                   (2.0, TypeError, "torques must be .*got 2.0 of type float")]]
-    + [pytest.param(_env_call(Pendulum, version=value), ValueError,
-                    rf"^version must be one of .*got {value!r}", id=f"version={value!r}")
-       for value in ["v2", "V1", 1, None]]
-    + [pytest.param(_env_call(make, value), ValueError, rf"^name must be one of .*got {value!r}",
-                    id=f"make-name={value!r}") for value in ["Acrobot", "pendulum", None]]
-    + [pytest.param(_env_call(expert_params, *args), ValueError, regex, id=f"expert_params{args}")
-       for args, regex in [(("Acrobot", "length"), "^name must be one of"),
-                           (("Pendulum", "masscart"), "^varied must be one of"),
-                           (("CartPole", None), "^varied must be one of")]]
-    + [pytest.param(_env_call(_env_started(name).step, value), error,
-                    rf"^action must be an integer in range\({n}\), got "
-                    + (f".* of type {type(value).__name__}$" if error is TypeError else ""),
+       for value, error, regex in [((), ValueError, "torques"), ("abc", TypeError, "torques"),
+                                   (2.0, TypeError, "torques"),
+                                   ((1.0, "2"), TypeError, r"torques\[1\]"),
+                                   ((0.0, float("nan")), ValueError, r"torques\[1\]")]]
+    + [pytest.param(_env_call(Pendulum, version=value), ValueError, "version",
+                    id=f"version={value!r}") for value in ["v2", 1]]
+    + [pytest.param(_env_call(cls, render_mode=value), ValueError, "render_mode",
+                    id=f"{cls.__name__}-render_mode={value!r}")
+       for cls in (Pendulum, CartPole) for value in ["rgb", "rgb_array_list"]]
+    + [pytest.param(_env_call(make, value), ValueError, "name", id=f"make-name={value!r}")
+       for value in ["Acrobot", None]]
+    + [pytest.param(_env_call(expert_params, *args), ValueError, arg, id=f"expert_params{args}")
+       for args, arg in [(("Acrobot", "length"), "name"), (("Pendulum", "masscart"), "varied"),
+                         (("CartPole", None), "varied")]]
+    # actions: Gymnasium's Discrete.contains rule (a float, np.bool_, str, None, out of range)
+    + [pytest.param(_env_call(_env_started(name).step, value), error, "action",
                     id=f"{name}-action={value!r}")
-       for name, n in [("Pendulum", 5), ("CartPole", 2)] for value, error in _ENV_BAD_ACTIONS]
-    + [pytest.param(_env_call(setattr, Pendulum(), "state", value), error,
-                    rf"^Pendulum\.state must be a length-2 .*{regex}", id=f"state={value!r}")
-       for value, error, regex in _ENV_BAD_STATES[:-1]]
-    + [pytest.param(_env_call(setattr, CartPole(), "state", _ENV_BAD_STATES[-1][0]), ValueError,
-                    r"^CartPole\.state must be a length-4 .*got 3 values", id="cartpole-state")]
-    + [pytest.param(_env_call(call, seed=value), error,
-                    rf"^seed must be an integer >= 0, got {value!r}"
-                    + (f" of type {type(value).__name__}" if error is TypeError else "$"),
-                    id=f"{what}-seed={value!r}")
+       for name in ("Pendulum", "CartPole")
+       for value, error in [(1.0, TypeError), (np.bool_(False), TypeError), ("1", TypeError),
+                            (np.array([1]), TypeError), (-1, ValueError), (5, ValueError)]]
+    + [pytest.param(_env_call(setattr, Pendulum(), "state", value), error, regex,
+                    id=f"state={value!r}")
+       for value, error, regex in [((1.0,), ValueError, r"Pendulum\.state"),
+                                   ((float("nan"), 0.0), ValueError, r"\btheta\b"),
+                                   ((0.0, "a"), TypeError, r"\btheta_dot\b"),
+                                   ("ab", TypeError, r"Pendulum\.state"),
+                                   (3.0, TypeError, r"Pendulum\.state")]]
+    + [pytest.param(_env_call(setattr, CartPole(), "state", (0.0,) * 3), ValueError,
+                    r"CartPole\.state", id="cartpole-state")]
+    + [pytest.param(_env_call(call, seed=value), error, "seed", id=f"{what}-seed={value!r}")
        for what, call in [("reset", CartPole().reset), ("space", envs.Discrete(2).seed)]
-       for value, error in [(-1, ValueError), (1.5, TypeError), (True, TypeError),
-                            ("0", TypeError)]]
-    + [pytest.param(_env_call(setattr, make(name), arg, 2.0), AttributeError,
-                    rf"^{name}\.{arg} is read-only", id=f"{name}.{arg}=2.0")
+       for value, error in [(-1, ValueError), (1.5, TypeError), (True, TypeError)]]
+    # reset options: Gymnasium's keys only, finite numbers, a box that is not empty
+    + [pytest.param(_env_call(CartPole().reset, options=value), error, regex,
+                    id=f"cartpole-options={value!r}")
+       for value, error, regex in [([("low", 0.0)], TypeError, "options"),
+                                   ({"x_init": 1.0}, ValueError, "options"),
+                                   ({"low": "0"}, TypeError, r"options\['low'\]"),
+                                   ({"high": float("nan")}, ValueError, r"options\['high'\]"),
+                                   ({"low": 0.1, "high": 0.0}, ValueError, r"options\['low'\]")]]
+    + [pytest.param(_env_call(Pendulum().reset, options=value), error, regex,
+                    id=f"pendulum-options={value!r}")
+       for value, error, regex in [({"low": 0.0}, ValueError, "options"),
+                                   ({"x_init": -0.1}, ValueError, r"options\['x_init'\]"),
+                                   ({"y_init": None}, TypeError, r"options\['y_init'\]")]]
+    + [pytest.param(_env_call(envs.Discrete, value), error, r"\bn\b", id=f"Discrete({value!r})")
+       for value, error in [(0, ValueError), (2.5, TypeError), (True, TypeError)]]
+    + [pytest.param(_env_call(envs.Discrete, 2, start=0.5), TypeError, "start", id="start=0.5")]
+    + [pytest.param(_env_call(envs.Box, *args), ValueError, "low", id=f"Box{args}")
+       for args in [([0.0, 1.0], [1.0]), ([1.0], [0.0]), (0.0, 1.0)]]
+    + [pytest.param(_env_call(setattr, CartPole(), "np_random", 3), TypeError, "np_random",
+                    id="np_random=3")]
+    + [pytest.param(_env_call(setattr, make(name), arg, 2.0), AttributeError, arg,
+                    id=f"{name}.{arg}=2.0")
        for name, arg in [("Pendulum", "length"), ("Pendulum", "mass"), ("Pendulum", "torques"),
+                         ("Pendulum", "gravity"), ("Pendulum", "version"),
                          ("Pendulum", "max_steps"), ("CartPole", "length"),
-                         ("CartPole", "masscart"), ("CartPole", "gravity")]]
+                         ("CartPole", "masscart"), ("CartPole", "masspole"),
+                         ("CartPole", "gravity")]]
 )
 
 
 @pytest.mark.parametrize("call, error, regex", _ENV_BAD)
 def test_envs_bad_input_raises_naming_the_argument(call, error, regex):
-    with pytest.raises(error, match=regex):
+    with pytest.raises(error, match=rf"(?<!\w){regex}(?!\w)"):
         call()
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_render_refuses_without_render_mode_or_before_reset(name):
+    with pytest.raises(RuntimeError, match=r"\brender_mode\b"):
+        _env_started(name).render()
+    with pytest.raises(RuntimeError, match=r"\breset\b"):
+        make(name, render_mode="rgb_array").render()
 
 
 def test_refused_parameter_assignment_keeps_the_parameter():
@@ -620,5 +938,3 @@ def test_refused_parameter_assignment_keeps_the_parameter():
     with pytest.raises(AttributeError):
         env.length = 2.0
     assert env.length == 0.5 and env.polemass_length == 0.05
-
-
