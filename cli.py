@@ -23,8 +23,10 @@ import stats
 import studies
 import sweep
 
-QUICK = rp.QUICK
-FULL = rp.FULL
+QUICK = {"seeds": 3, "episodes": 100}
+"""`--quick`: the reduced sweep for a first look and for CI."""
+FULL = {"seeds": 10, "episodes": rp.ExperimentConfig.episodes}
+"""The full default reproduction: the only sweep that writes the committed figures/."""
 JOBS = ("figure3", "quick", "sensitivity", "targets", "animations")
 
 

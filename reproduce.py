@@ -2,13 +2,14 @@
 
 smmotil.py holds the optimal-transport rewards; this file composes them with envs.py (the
 dynamics) and dqn_numpy.py (the learner) into the paper's experiment, read top-down:
-settings and configs, the experts, one run (`run_spec` says what it reads, `run` does it),
+settings and configs, one run (`run_spec` says what it reads, `run` does it),
 then `run_experiment`, whose loop over panels, methods and seeds, then summary, then figure,
-is the whole reproduction. The machinery (saved runs, pool, lock, signals) is in sweep.py,
-the statistics in stats.py, the plots in figures.py, the further studies in studies.py.
+is the whole reproduction. The experts of Table 1 are in experts.py, the machinery (saved
+runs, pool, lock, signals) in sweep.py, the statistics in stats.py, the plots in figures.py,
+the further studies in studies.py and the command line in cli.py.
 
 Paper map (section -> function)
-    Sec. 4, Table 1: experts and their demonstrations -> train_expert, ensure_experts
+    Sec. 4, Table 1: experts and their demonstrations -> experts.py (ensure_experts)
     Sec. 3.3: a DQN on episode-end imitation rewards    -> imitate (controls: control)
     Figure 3: 4 panels x 10 seeds, mean +- std          -> run_experiment, figures.plot_figure3
     "SMMOTIL's mean rewards are constantly higher"     -> stats.summarize (bootstrap interval)
@@ -24,8 +25,6 @@ Imitation Learning via Optimal Transport, arXiv:2307.10810 (the others as in the
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import sys
 import time
 from pathlib import Path
@@ -34,27 +33,20 @@ import numpy as np
 
 import dqn_numpy
 import envs
+import experts
 import figures
 import smmotil
 import stats
 import sweep
+from experts import SETTINGS, ExpertSet, _make_env, ensure_experts, expert_params, load_experts
 
 REPO_DIR = Path(__file__).resolve().parent
 """Folder of this file: every default path hangs off it, never off the working directory."""
-DATA_DIR = REPO_DIR / "data"
-"""Cached expert demonstrations (committed)."""
 RESULTS_DIR = REPO_DIR / "results"
 """Saved runs and the summaries of every sweep but the full one (not committed)."""
 FIGURES_DIR = REPO_DIR / "figures"
 """The committed figures and summary of the full default reproduction."""
 
-SETTINGS = {
-    "pendulum-length": ("Pendulum", "length"),
-    "pendulum-mass": ("Pendulum", "mass"),
-    "cartpole-length": ("CartPole", "length"),
-    "cartpole-mass": ("CartPole", "masscart"),
-}
-"""The four panels of Figure 3: setting -> (environment, parameter varied in Table 1)."""
 METHODS = stats.METHODS
 """The two imitation methods compared by the paper (Sec. 3.1 and 3.2): scotil, smmotil."""
 CONTROLS = ("true_reward", "constant", "random", "true_reward_matched")
@@ -68,31 +60,6 @@ same start states for every run, so the targets study compares like with like)."
 # ---------------------------------------------------------------------------------------
 # Configuration
 # ---------------------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class ExpertConfig:
-    """How the experts of Table 1 are trained and their demonstrations recorded."""
-
-    episodes: int = 400
-    """Training episodes per expert; the best greedy checkpoint is kept (paper: not given)."""
-    seeds: tuple = (0, 1)
-    """One DQN per seed is trained and the best by greedy evaluation kept (not in the paper)."""
-    eval_episodes: int = 10
-    """Greedy episodes that measure the expert's return (reported, not used to select)."""
-    demo_seed: int = 2021
-    """Reset seed of the one recorded demonstration (paper: one demonstration per expert)."""
-    pendulum_version: str = "v0"
-    """Pendulum dynamics; the paper used gym's Pendulum-v0 (see envs.Pendulum)."""
-
-    def __post_init__(self):
-        sweep.check_int("episodes", self.episodes, 1)
-        sweep.check_int("eval_episodes", self.eval_episodes, 1)
-        sweep.check_int("demo_seed", self.demo_seed, 0)
-        if not isinstance(self.seeds, tuple) or not self.seeds:
-            raise TypeError(f"seeds must be a non-empty tuple of ints, got {self.seeds!r}")
-        sweep.check_seeds("seeds", self.seeds)
-        sweep.check_choice("pendulum_version", self.pendulum_version, envs.PENDULUM_VERSIONS)
-
-
 @dataclasses.dataclass(frozen=True)
 class ExperimentConfig:
     """Everything an imitation or control run depends on besides (setting, method, seed)."""
@@ -158,166 +125,6 @@ class ExperimentConfig:
         """The learner's config of one run: `dqn` (or the defaults) with `seed` set."""
         base = dqn_numpy.DQNConfig() if self.dqn is None else self.dqn
         return dataclasses.replace(base, seed=seed, **overrides)
-
-
-def _make_env(env_name, params, pendulum_version=None):
-    """One environment of the experiment, with the chosen Pendulum step order."""
-    if env_name == "Pendulum":
-        return envs.make(env_name, version=pendulum_version, **params)
-    return envs.make(env_name, **params)
-
-
-def expert_params(setting):
-    """Constructor parameters of the five experts of one setting (Table 1, via envs)."""
-    return envs.expert_params(*SETTINGS[sweep.check_choice("setting", setting, SETTINGS)])
-
-
-# ---------------------------------------------------------------------------------------
-# Experts (paper Sec. 4: "we gather diverse optimal expert demonstrations ... using a DQN")
-# ---------------------------------------------------------------------------------------
-def train_expert(env_name, params, config=None):
-    """Train one expert DQN on its own dynamics and true reward; record its demonstration.
-
-    Each of ``config.seeds`` trains a DQN that keeps the best greedy checkpoint found
-    during training (dqn_numpy.train); the seed whose agent evaluates best is kept. The
-    demonstration is one greedy episode from ``reset(seed=config.demo_seed)``: the next
-    observations s_1..s_T, the states an agent's reward sees.
-
-    Returns (states (T, obs_dim), meta dict: parameters, training seed, greedy evaluation
-    return, demonstration return and length, training wall time).
-    """
-    config = ExpertConfig() if config is None else config
-    start = time.perf_counter()
-    env = _make_env(env_name, params, config.pendulum_version)
-    eval_env = _make_env(env_name, params, config.pendulum_version)
-    best = None
-    for seed in config.seeds:
-        _, agent = dqn_numpy.train(env, dqn_numpy.DQNConfig(seed=seed), config.episodes,
-                                   eval_env=eval_env)
-        returns = dqn_numpy.evaluate(agent, eval_env, config.eval_episodes,
-                                     seed=config.demo_seed + 1)
-        if best is None or returns.mean() > best[2].mean():
-            best = (seed, agent, returns)
-    seed, agent, returns = best
-    states, demo_return = dqn_numpy.rollout(eval_env, agent.greedy_action, config.demo_seed)
-    meta = {
-        "env": env_name, "params": dict(params), "train_seed": seed,
-        "seeds_tried": list(config.seeds), "train_episodes": config.episodes,
-        "eval_return_mean": float(np.mean(returns)), "eval_return_std": float(np.std(returns)),
-        "demo_seed": config.demo_seed, "demo_return": float(demo_return),
-        "demo_length": int(len(states)), "seconds": time.perf_counter() - start,
-    }
-    return states, meta
-
-
-@dataclasses.dataclass(frozen=True)
-class ExpertSet:
-    """The five demonstrations of one setting with their metadata."""
-
-    setting: str
-    """Key of SETTINGS."""
-    states: tuple
-    """Five arrays (T_p, obs_dim), in the order of Table 1."""
-    meta: tuple
-    """Five dicts as returned by `train_expert`."""
-
-    def digest(self):
-        """Short hash of the demonstrations: a result computed from other demos is stale."""
-        h = hashlib.sha256()
-        for s in self.states:
-            h.update(np.ascontiguousarray(s).tobytes())
-        return h.hexdigest()[:16]
-
-
-def expert_file(setting, data_dir=DATA_DIR):
-    """Path of the cached demonstrations of one setting."""
-    return Path(data_dir) / f"experts_{setting}.npz"
-
-
-def save_experts(expert_set, data_dir=DATA_DIR):
-    """Write an ExpertSet as .npz (arrays `states_0..4` and a JSON string `meta`), atomically."""
-    arrays = {f"states_{i}": s for i, s in enumerate(expert_set.states)}
-    arrays["meta"] = np.array(json.dumps({"setting": expert_set.setting,
-                                          "experts": list(expert_set.meta)}))
-    sweep.atomic_write(expert_file(expert_set.setting, data_dir), lambda f: np.savez(f, **arrays))
-
-
-def load_experts(setting, data_dir=DATA_DIR):
-    """Read and check the cached demonstrations of one setting.
-
-    Raises FileNotFoundError when the file is absent; ValueError naming the file and the
-    remedy (``--regenerate-experts``) when it is damaged, or when its keys, shapes, values
-    or parameters are not those of Table 1.
-    """
-    env_name, _ = SETTINGS[sweep.check_choice("setting", setting, SETTINGS)]
-    path = expert_file(setting, data_dir)
-    params = list(expert_params(setting))
-    obs_dim = envs.make(env_name).obs_dim
-    remedy = (f"retrain it with: python reproduce.py --regenerate-experts --experts-only "
-              f"--settings {setting}")
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            files = set(f.files)
-            want = {"meta"} | {f"states_{i}" for i in range(len(params))}
-            if files != want:
-                raise ValueError(f"expected keys {sorted(want)}, got {sorted(files)}")
-            meta = json.loads(str(f["meta"]))
-            states = tuple(np.array(f[f"states_{i}"]) for i in range(len(params)))
-    except FileNotFoundError:
-        raise
-    except Exception as err:  # truncated, empty, not a zip, bad JSON, wrong keys
-        raise ValueError(f"demonstration file {path} is damaged ({type(err).__name__}: "
-                         f"{err}); {remedy}") from None
-    for i, s in enumerate(states):
-        if s.ndim != 2 or s.shape[1] != obs_dim or s.shape[0] < 1 or s.dtype != np.float64:
-            raise ValueError(f"demonstration file {path}: states_{i} must be float64 of shape "
-                             f"(T >= 1, {obs_dim}), got {s.dtype} {s.shape}; {remedy}")
-        if not np.all(np.isfinite(s)):
-            raise ValueError(f"demonstration file {path}: states_{i} has values that are not "
-                             f"finite (NaN or inf); {remedy}")
-    got = [m.get("params") for m in meta.get("experts", [])]
-    if meta.get("setting") != setting or got != params:
-        raise ValueError(f"demonstration file {path}: metadata is for {meta.get('setting')!r} "
-                         f"with parameters {got}, expected {setting!r} with {params}; {remedy}")
-    return ExpertSet(setting, states, tuple(meta["experts"]))
-
-
-def ensure_experts(settings=tuple(SETTINGS), regenerate=False, executor=None, workers=None,
-                   data_dir=DATA_DIR, config=None, progress=print):
-    """Load the cached demonstrations of `settings`, training the missing ones (or every
-    one with ``regenerate=True``) on `executor` (default: sweep.pool(workers)).
-
-    Returns dict setting -> ExpertSet.
-    """
-    settings = sweep.check_names("settings", settings, SETTINGS)
-    if not isinstance(regenerate, bool):
-        raise TypeError(f"regenerate must be a bool, got {regenerate!r}")
-    config = ExpertConfig() if config is None else config
-    out, calls = {}, {}
-    for setting in settings:
-        if not regenerate and expert_file(setting, data_dir).exists():
-            out[setting] = load_experts(setting, data_dir)
-            continue
-        for i, p in enumerate(expert_params(setting)):
-            calls[setting, i] = (train_expert, (SETTINGS[setting][0], p, config))
-    if not calls:
-        return out
-
-    def report(key, result):
-        progress(f"expert {key[0]} {result[1]['params']}: eval return "
-                 f"{result[1]['eval_return_mean']:.1f}, demo length {result[1]['demo_length']}")
-
-    results, failures = sweep.execute(calls, executor, workers, report, progress,
-                                      lambda: f"no expert set was saved to {data_dir}")
-    if failures:
-        raise RuntimeError("expert trainings failed: " + "; ".join(map(str, failures)))
-    for setting in dict.fromkeys(s for s, _ in calls):
-        n = len(expert_params(setting))
-        expert_set = ExpertSet(setting, tuple(results[setting, i][0] for i in range(n)),
-                               tuple(results[setting, i][1] for i in range(n)))
-        save_experts(expert_set, data_dir)
-        out[setting] = expert_set
-    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -432,7 +239,8 @@ def run_task(spec, demonstrations=None):
 
 def _code_files():
     """The source files a run executes: a saved run is reused only while all are unchanged."""
-    return [Path(m.__file__) for m in (sys.modules[__name__], smmotil, envs, dqn_numpy)]
+    modules = (sys.modules[__name__], experts, smmotil, envs, dqn_numpy)
+    return [Path(m.__file__) for m in modules]
 
 
 def make_task(group, method, seed, config, expert_set=None):
@@ -513,24 +321,15 @@ def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episod
 
 def _check_sweep(seeds, config, episodes, executor, progress, results_dir, figures_dir):
     """The checked (seeds, config, results_dir, figures_dir) of a sweep's arguments."""
-    seeds = sweep.check_seeds("seeds", seeds)
     if config is not None and not isinstance(config, ExperimentConfig):
         raise TypeError(f"config must be an ExperimentConfig or None, got "
                         f"{type(config).__name__}")
     config = ExperimentConfig() if config is None else config
     if episodes is not None:
         config = dataclasses.replace(config, episodes=sweep.check_int("episodes", episodes, 1))
-    if executor is not None and not isinstance(executor, sweep.concurrent.futures.Executor):
-        raise TypeError(f"executor must be a concurrent.futures.Executor or None, got "
-                        f"{type(executor).__name__}")
-    if not callable(progress):
-        raise TypeError(f"progress must be a callable taking one str (e.g. print), "
-                        f"got {progress!r}")
-    results_dir = sweep.check_writable("results_dir", results_dir)
-    if figures_dir is not None:
-        figures_dir = sweep.check_writable("figures_dir", figures_dir)
-    figures_dir = results_dir if figures_dir is None else figures_dir
-    return seeds, config, results_dir, figures_dir
+    results_dir, figures_dir = sweep.check_sweep_args(executor, progress, results_dir,
+                                                      figures_dir)
+    return sweep.check_seeds("seeds", seeds), config, results_dir, figures_dir
 
 
 def _check_expert_sets(expert_sets, settings):
@@ -551,15 +350,6 @@ def _check_expert_sets(expert_sets, settings):
             raise ValueError(f"expert_sets[{s!r}] must hold the {len(expert_params(s))} "
                              f"demonstrations of {s!r} ((T, {obs_dim}) arrays), got those "
                              f"of {e.setting!r} with shapes {[np.shape(x) for x in e.states]}")
-
-
-# ---------------------------------------------------------------------------------------
-# Command line
-# ---------------------------------------------------------------------------------------
-QUICK = {"seeds": 3, "episodes": 100}
-"""`--quick`: the reduced sweep for a first look and for CI."""
-FULL = {"seeds": 10, "episodes": ExperimentConfig.episodes}
-"""The full default reproduction: the only sweep that writes the committed figures/."""
 
 
 def main(argv=None):

@@ -447,6 +447,21 @@ def check_int(name, value, minimum):
     return int(value)
 
 
+def check_sweep_args(executor, progress, results_dir, figures_dir):
+    """Check a sweep's executor (an Executor or None) and progress (a callable), and make
+    sure its folders can be written: returns (results_dir, figures_dir or results_dir)."""
+    if executor is not None and not isinstance(executor, concurrent.futures.Executor):
+        raise TypeError(f"executor must be a concurrent.futures.Executor or None, got "
+                        f"{type(executor).__name__}")
+    if not callable(progress):
+        raise TypeError(f"progress must be a callable taking one str (e.g. print), "
+                        f"got {progress!r}")
+    results_dir = check_writable("results_dir", results_dir)
+    if figures_dir is None:
+        return results_dir, results_dir
+    return results_dir, check_writable("figures_dir", figures_dir)
+
+
 def check_writable(name, folder):
     """Create `folder` if needed and check that a file can be written in it (before any
     work starts); ValueError naming `name` otherwise."""
