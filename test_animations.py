@@ -1,0 +1,51 @@
+"""Tests of animations.py: a tiny GIF has the promised frames, is written atomically, and bad
+input is refused naming the argument."""
+
+import numpy as np
+import pytest
+
+from animations import animate
+
+PIL = pytest.importorskip("PIL.Image", reason="Pillow comes with matplotlib")
+
+
+def _swing(n):
+    theta = np.linspace(np.pi, 0.0, n)
+    return np.stack([np.cos(theta), np.sin(theta), np.zeros(n)], axis=1)
+
+
+def test_gif_has_one_frame_per_stride_of_the_longest_trajectory(tmp_path):
+    path = tmp_path / "two.gif"
+    n = animate([_swing(7), _swing(3)], "Pendulum", [1.0, 0.5], ["a", "b"], path, stride=2)
+    assert n == 4                                   # ceil(7 / 2); the short one holds
+    with PIL.open(path) as gif:
+        assert gif.n_frames == 4 and gif.size[0] > gif.size[1]
+    assert [p.name for p in tmp_path.iterdir()] == ["two.gif"]   # no temporary file left
+
+
+def test_cartpole_gif_replaces_an_old_file(tmp_path):
+    path = tmp_path / "cart.gif"
+    path.write_bytes(b"old")
+    states = np.zeros((5, 4))
+    states[:, 0] = np.linspace(-1.0, 1.0, 5)
+    assert animate([states], "CartPole", [0.5], ["cart"], path, fps=10, stride=1) == 5
+    with PIL.open(path) as gif:
+        assert gif.n_frames == 5
+
+
+@pytest.mark.parametrize("kwargs, error, name", [
+    ({"env_name": "Acrobot"}, ValueError, "env_name"),
+    ({"titles": ["a", "b"]}, ValueError, "titles"),
+    ({"trajectories": [np.zeros((3, 4))]}, ValueError, r"trajectories\[0\]"),
+    ({"trajectories": [np.zeros((0, 3))]}, ValueError, r"trajectories\[0\]"),
+    ({"stride": 0}, ValueError, "stride"),
+    ({"stride": 1.5}, TypeError, "stride"),
+    ({"fps": True}, TypeError, "fps"),
+    ({"lengths": [-1.0]}, ValueError, "length"),
+])
+def test_bad_input_is_refused_naming_the_argument(tmp_path, kwargs, error, name):
+    args = {"trajectories": [_swing(3)], "env_name": "Pendulum", "lengths": [1.0],
+            "titles": ["a"], "path": tmp_path / "x.gif", **kwargs}
+    with pytest.raises(error, match=rf"(?<!\w){name}(?!\w)"):
+        animate(**args)
+    assert not any(tmp_path.iterdir())
