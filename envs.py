@@ -48,14 +48,10 @@ PAPER_EXPERTS = {
 
 
 # ---- Input checks: an error names the argument, what was expected and what was given ----
-def _is_real(value):
-    """True for int/float and NumPy real scalars, False for bools and everything else."""
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-
-
 def _finite(name, value, minimum, what):
-    """Return ``float(value)`` after checking it is a finite number > ``minimum`` (None: any)."""
-    if not _is_real(value):
+    """Return ``float(value)`` after checking it is a finite real number (int, float or NumPy;
+    not bool) > ``minimum`` (None: any)."""
+    if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
         raise TypeError(f"{name} must be {what}, got {value!r} of type {type(value).__name__}")
     if not math.isfinite(value) or (minimum is not None and value <= minimum):
         raise ValueError(f"{name} must be {what}, got {value!r}")
@@ -110,7 +106,6 @@ def _generator(seed):
 # ---- Spaces: numpy-only versions of Gymnasium's Discrete and Box ----
 class _Space:
     """What both spaces share: their own Generator for ``sample``, re-seeded by ``seed``."""
-
     def __init__(self, shape, dtype):
         self.shape, self.dtype = shape, np.dtype(dtype)
         self.np_random = _generator(None)[0]
@@ -168,8 +163,7 @@ class Box(_Space):
 
     def __init__(self, low, high):
         self.low, self.high = np.array(low, dtype=float), np.array(high, dtype=float)
-        if self.low.ndim != 1 or self.low.shape != self.high.shape or not np.all(
-                self.low <= self.high):
+        if self.low.ndim != 1 or self.low.shape != self.high.shape or np.any(self.low > self.high):
             raise ValueError(f"low and high must be vectors of one length with low <= high, "
                              f"got low={low!r}, high={high!r}")
         super().__init__(self.high.shape, np.float64)
@@ -360,10 +354,8 @@ class Pendulum(_Env):
     pivot must swing it up and hold it upright. θ = 0 is upright (the goal), θ = ±π hangs
     down; θ and u are counter-clockwise. ``state = (θ, θ̇)``, θ never wrapped.
 
-    Observation (float64, shape (3,); Gymnasium: float32), bounds of ``observation_space``:
-        0  cos θ  --     [-1, 1]
-        1  sin θ  --     [-1, 1]
-        2  θ̇      rad/s  [-8, 8]
+    Observation (float64; Gymnasium: float32) and ``observation_space`` bounds:
+        cos θ in [-1, 1], sin θ in [-1, 1], θ̇ (rad/s) in [-8, 8].
     Actions: ``Discrete(len(torques))``, action i applies u = clip(torques[i], -2, 2) N m
     (Gymnasium's torque is continuous; discretised here for the paper's DQN).
     Dynamics: inertia m l²/3 about the pivot, gravity torque (m g l/2) sin θ, so
@@ -376,9 +368,8 @@ class Pendulum(_Env):
     θ̇' = clip(θ̇*, -8, 8). They differ only where the clip acts (short, light experts).
     Reward: -(wrap(θ)² + 0.1 θ̇² + 0.001 u²) on the PRE-step state, wrap(θ) = ((θ + π) mod
     2π) - π (floored), in [-(π² + 6.4 + 0.004), 0] = [-16.2736044, 0].
-    Start: θ ~ U(-x_init, x_init), θ̇ ~ U(-y_init, y_init), by default x_init = π, y_init = 1;
-    ``reset(options={"x_init": ..., "y_init": ...})`` sets either, as in Gymnasium.
-    End: never terminated; truncated at ``max_steps``.
+    Start: θ ~ U(-x_init, x_init), θ̇ ~ U(-y_init, y_init); x_init = π, y_init = 1 unless
+    ``reset(options=...)`` gives them, as in Gymnasium. End: never terminated; truncated.
 
     Parameters (read-only; ``gravity_coefficient``, ``torque_coefficient`` follow them)
         length, mass : float, default 1.0 -- rod length l (m) and mass m (kg). Paper:
@@ -387,7 +378,7 @@ class Pendulum(_Env):
         torques : sequence of float, default (-2.0, -1.0, 0.0, 1.0, 2.0) -- N m per action.
         max_steps : int or None, default 200 -- truncation horizon (paper Table 2: 200).
         version : {"v1", "v0"}, default "v1" -- integrator order, see Dynamics.
-        render_mode : {None, "rgb_array", "human"} -- what ``render`` does.
+        render_mode : {None, "rgb_array", "human"} -- what ``render`` does (both envs).
 
     >>> env = Pendulum(length=0.5, version="v0")
     >>> env.reset(seed=0)[0].shape, env.action_space, env.observation_space.high.tolist()
@@ -426,15 +417,10 @@ class Pendulum(_Env):
     torques = property(lambda self: self._torques, doc="Torque per action (N m), before the clip.")
     version = property(lambda self: self._version, doc='Integrator order, "v0" or "v1".')
 
-    @property
-    def gravity_coefficient(self):
-        """3g/(2l) (1/s²): θ̈ per unit sin θ."""
-        return 3.0 * self._gravity / (2.0 * self._length)
-
-    @property
-    def torque_coefficient(self):
-        """3/(m l²) (1/(kg m²)): θ̈ per N m, the inverse of the rod's inertia m l²/3."""
-        return 3.0 / (self._mass * self._length**2)
+    gravity_coefficient = property(lambda self: 3 * self._gravity / (2 * self._length),
+                                   doc="3g/(2l) (1/s²): θ̈ per unit sin θ.")
+    torque_coefficient = property(lambda self: 3.0 / (self._mass * self._length**2),
+                                  doc="3/(m l²) (1/(kg m²)): θ̈ per N m, 1 / inertia.")
 
     def _transition(self, state, action):
         theta, theta_dot = state
@@ -485,12 +471,8 @@ class CartPole(_Env):
     right must keep the pole upright and the cart on the track. θ = 0 is upright, positive
     θ leans towards +x.
 
-    Observation = ``state`` (float64, shape (4,); Gymnasium: float32); ``observation_space``
-    bounds are twice the termination limits, as Gymnasium's:
-        0  cart position x  m      ±4.8    (terminated beyond ±2.4)
-        1  cart velocity ẋ  m/s    ±inf
-        2  pole angle θ     rad    ±0.419  (terminated beyond ±0.2094 = 12°)
-        3  pole rate θ̇      rad/s  ±inf
+    Observation = ``state`` (float64; Gymnasium: float32), bounds as Gymnasium's: x (m) ±4.8,
+    ẋ (m/s) ±inf, θ (rad) ±0.419, θ̇ (rad/s) ±inf (twice the termination limits).
     Actions: ``Discrete(2)``, 0 pushes the cart with F = -10 N, 1 with F = +10 N.
     Dynamics, with l the HALF pole length, M = m_c + m_p (``total_mass``) and m_p l
     (``polemass_length``), both computed from the parameters on every step:
@@ -504,10 +486,9 @@ class CartPole(_Env):
     explicit Euler, tau = 0.02 s, positions with the OLD velocities: x += tau ẋ,
     ẋ += tau ẍ, θ += tau θ̇, θ̇ += tau θ̈.
     Reward: 1.0 on every step, the terminating one included (return = episode length).
-    Start: (x, ẋ, θ, θ̇) ~ U(low, high)⁴, by default low = -0.05, high = 0.05;
-    ``reset(options={"low": ..., "high": ...})`` sets either, as in Gymnasium.
-    End: terminated when |x| > 2.4 or |θ| > 12° (strict, new state); truncated at
-    ``max_steps`` (CartPole-v0, the paper's: 200).
+    Start: (x, ẋ, θ, θ̇) ~ U(low, high)⁴; low = -0.05, high = 0.05 unless
+    ``reset(options=...)`` gives them, as in Gymnasium. End: terminated when |x| > 2.4 or
+    |θ| > 12° (strict, new state); truncated at ``max_steps`` (CartPole-v0, the paper's: 200).
 
     Parameters (read-only)
         length : float, default 0.5 -- HALF the pole length l (m), pivot to centre of mass
@@ -515,8 +496,7 @@ class CartPole(_Env):
         masscart, masspole : float, default 1.0, 0.1 -- cart mass m_c, pole mass m_p (kg).
             Paper m_c: agent 1, experts 0.001, 0.5, 2.1, 5.0, 8.0.
         gravity : float, default 9.8 -- g (m/s²).
-        max_steps : int or None, default 200 -- truncation horizon (paper Table 2, v0).
-        render_mode : {None, "rgb_array", "human"} -- what ``render`` does.
+        max_steps, render_mode : as for ``Pendulum``.
 
     Gymnasium's ``CartPoleEnv`` caches ``total_mass`` and ``polemass_length`` in ``__init__``,
     so assigning its ``masscart`` later changes nothing. With ``masscart=0.001`` (a paper
@@ -547,24 +527,13 @@ class CartPole(_Env):
         high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
         self.observation_space = Box(-np.array(high), high)
 
-    @property
-    def length(self):
-        """HALF the pole length l (m)."""
-        return self._length
-
+    length = property(lambda self: self._length, doc="HALF the pole length l (m).")
     masscart = property(lambda self: self._masscart, doc="Cart mass m_c (kg).")
     masspole = property(lambda self: self._masspole, doc="Pole mass m_p (kg).")
     gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
 
-    @property
-    def total_mass(self):
-        """M = m_c + m_p (kg)."""
-        return self._masspole + self._masscart
-
-    @property
-    def polemass_length(self):
-        """m_p l (kg m)."""
-        return self._masspole * self._length
+    total_mass = property(lambda self: self._masspole + self._masscart, doc="M = m_c + m_p.")
+    polemass_length = property(lambda self: self._masspole * self._length, doc="m_p l (kg m).")
 
     def _transition(self, state, action):
         x, x_dot, theta, theta_dot = state
@@ -653,21 +622,18 @@ values of Gymnasium's CartPole-v1, Pendulum-v1 and gym's Pendulum-v0."""
 def register_gymnasium():
     """Register ``GYMNASIUM_IDS`` with Gymnasium (imported here), each as a subclass of the
     env and ``gymnasium.Env`` with Gymnasium's spaces; TimeLimit truncates (``max_steps=None``).
-    ``import envs`` calls it when Gymnasium is already imported, as ``gymnasium.make("envs:
-    smmotil/CartPole-v1", length=1.2)`` has; call it yourself if you imported envs first."""
+    ``import envs`` calls it if Gymnasium is imported (``gymnasium.make("envs:...")`` has)."""
     import gymnasium
 
     def gymnasium_class(base):
         class GymnasiumEnv(base, gymnasium.Env):
-            __doc__ = base.__doc__
-
             def __init__(self, **params):
                 super().__init__(**params)
                 space = self.observation_space
                 self.action_space = gymnasium.spaces.Discrete(self.action_space.n)
                 self.observation_space = gymnasium.spaces.Box(space.low, space.high,
                                                               dtype=np.float64)
-        GymnasiumEnv.__name__ = GymnasiumEnv.__qualname__ = base.__name__
+        GymnasiumEnv.__name__, GymnasiumEnv.__doc__ = base.__name__, base.__doc__
         return GymnasiumEnv
 
     for env_id, (base, params, steps, threshold) in GYMNASIUM_IDS.items():
