@@ -17,13 +17,16 @@ Rows and their targets
     end to end                      one imitation run; the full reproduction   per-run and 480 s budgets
 
 Run: ``python benchmarks.py`` (prints the table, writes ``figures/benchmarks.json``);
-``python benchmarks.py --quick`` for a rough look.  The smoke test in test_smmotil.py
+``python benchmarks.py --quick`` for a rough look.  The smoke test in test_benchmarks.py
 calls ``run(tiny=True)`` and checks the table's structure only: no test asserts a time.
+``python benchmarks.py --quality-bars`` measures learning instead (`quality_bars`); a test
+in test_dqn_numpy.py runs it and asserts the bars.
 
 References (numbered as in the README): [6] POT, [13] Gymnasium, [15] PyTorch.
 """
 
 import argparse
+import concurrent.futures
 import copy
 import dataclasses
 import datetime
@@ -431,19 +434,31 @@ EVAL_SEED_OFFSET = 10_000
 """Evaluation reset seeds start at EVAL_SEED_OFFSET + seed, apart from training's."""
 
 
-def quality_bar(env_name, seeds=range(10), episodes=300, eval_episodes=10):
-    """Train a default DQNConfig per seed on the agent's `env_name` (envs.make defaults:
+def quality_score(env_name, seed, episodes=300, eval_episodes=10):
+    """Train a default DQNConfig(seed) on the agent's `env_name` (envs.make defaults:
     CartPole-v0 physics with 200 steps, Pendulum l = m = 1 with 5 torques) and return the
     greedy mean over `eval_episodes` of the agent `train` returns (its best checkpoint)."""
-    per_seed = []
-    for seed in seeds:
-        _, agent = dq.train(envs.make(env_name), dq.DQNConfig(seed=int(seed)), episodes)
-        returns = dq.evaluate(agent, envs.make(env_name), eval_episodes, EVAL_SEED_OFFSET + int(seed))
-        per_seed.append(float(returns.mean()))
-    bar = QUALITY_BARS[env_name]
-    passed = sum(r >= bar for r in per_seed)
-    return {"env": env_name, "bar": bar, "per_seed": per_seed, "passed": passed,
-            "met": passed >= math.ceil(0.8 * len(per_seed))}
+    _, agent = dq.train(envs.make(env_name), dq.DQNConfig(seed=seed), episodes)
+    returns = dq.evaluate(agent, envs.make(env_name), eval_episodes, EVAL_SEED_OFFSET + seed)
+    return float(returns.mean())
+
+
+def quality_bars(seeds=range(10), episodes=300, eval_episodes=10, workers=1):
+    """`quality_score` of every env of QUALITY_BARS and seed, the runs spread over `workers`
+    processes (each run is a pure function of its arguments, so the numbers do not depend on
+    `workers`); per env: its per-seed scores, how many reach the bar, and whether 80 % do."""
+    seeds = [int(s) for s in seeds]
+    tasks = [(env_name, seed) for env_name in QUALITY_BARS for seed in seeds]
+    with concurrent.futures.ProcessPoolExecutor(workers) as pool:
+        scores = list(pool.map(quality_score, *zip(*tasks), [episodes] * len(tasks),
+                               [eval_episodes] * len(tasks)))
+    results = []
+    for i, (env_name, bar) in enumerate(QUALITY_BARS.items()):
+        per_seed = scores[i * len(seeds):(i + 1) * len(seeds)]
+        passed = sum(r >= bar for r in per_seed)
+        results.append({"env": env_name, "bar": bar, "per_seed": per_seed, "passed": passed,
+                        "met": passed >= math.ceil(0.8 * len(per_seed))})
+    return results
 
 
 def run(sizes=Sizes(), tiny=False):
@@ -471,12 +486,12 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (rough numbers)")
     parser.add_argument("--output", type=Path, default=OUTPUT, help=f"JSON file (default {OUTPUT})")
     parser.add_argument("--quality-bars", action="store_true",
-                        help="instead of timing, measure the DQN's quality bars (10 seeds each)")
+                        help="instead of timing, measure the DQN's quality bars (10 seeds each, "
+                             "one process per core)")
     args = parser.parse_args(argv)
     if args.quality_bars:
-        for env_name in QUALITY_BARS:
-            result = quality_bar(env_name)
-            print(f"{env_name}: greedy means {[round(r, 1) for r in result['per_seed']]}; "
+        for result in quality_bars(workers=os.cpu_count() or 1):
+            print(f"{result['env']}: greedy means {[round(r, 1) for r in result['per_seed']]}; "
                   f"{result['passed']}/10 seeds >= {result['bar']} -> {'met' if result['met'] else 'MISSED'}")
         return 0
     rows = run(QUICK if args.quick else Sizes())

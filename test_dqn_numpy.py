@@ -2,6 +2,7 @@
 
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -457,11 +458,61 @@ def test_keep_best_returns_the_weights_of_the_best_evaluation():
     assert not np.array_equal(last.online.params, at_best.online.params)
 
 
+def _random_policy_return(env, seed, episodes=10):
+    """Mean return of uniformly random actions over ``episodes`` seeded episodes."""
+    rng = np.random.default_rng(seed)
+    return np.mean([dq.rollout(env, lambda obs: int(rng.integers(env.n_actions)),
+                               int(rng.integers(2**31 - 1)), 200)[1] for _ in range(episodes)])
+
+
 @pytest.mark.slow
 def test_short_cartpole_run_improves_return():
     hist, agent = dq.train(envs.CartPole(), dq.DQNConfig(seed=0), episodes=100)
     assert hist["return"][:10].mean() < 40
     assert dq.evaluate(agent, envs.CartPole(), 10, seed=123).mean() >= 120
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_short_pendulum_run_beats_the_untrained_and_the_random_policy(seed):
+    cfg = dq.DQNConfig(seed=seed)
+    untrained = dq.evaluate(dq.DQNAgent(3, 5, cfg), envs.Pendulum(), 10, seed=100 + seed).mean()
+    _, agent = dq.train(envs.Pendulum(), cfg, episodes=40)
+    trained = dq.evaluate(agent, envs.Pendulum(), 10, seed=100 + seed).mean()
+    random = _random_policy_return(envs.Pendulum(), seed=100 + seed)
+    # measured (seeds 0-2): trained -101 to -176, untrained -1469 to -1553, random about -1185
+    assert trained > max(untrained, random) + 600
+
+
+def _expert_states(setting):
+    """The five committed demonstrations of ``setting``, (T_p, d) arrays in Table 1's order."""
+    with np.load(Path(__file__).resolve().parent / "data" / f"experts_{setting}.npz") as z:
+        return [z[f"states_{p}"] for p in range(5)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["scotil", "smmotil"])
+def test_an_imitating_agent_beats_the_random_policy_in_true_return(method):
+    import smmotil
+
+    demos = _expert_states("pendulum-length")          # the agent: l = m = 1, as the experts v0
+    for seed in (0, 1):
+        reward_fn = smmotil.imitation_reward_fn(method, demos, seed)
+        cfg = dq.DQNConfig(seed=seed, keep_best=False, eval_every=0)   # as the experiment
+        hist, agent = dq.train(envs.Pendulum(version="v0"), cfg, 50, reward_fn=reward_fn)
+        assert np.isfinite(hist["imitation_return"]).all()
+        trained = dq.evaluate(agent, envs.Pendulum(version="v0"), 10, seed=100 + seed).mean()
+        random = _random_policy_return(envs.Pendulum(version="v0"), seed=100 + seed)
+        # measured: trained -98 to -191 (both methods, seeds 0-1), random about -1185
+        assert trained > random + 600, (seed, trained, random)
+
+
+@pytest.mark.slow
+def test_the_dqn_meets_its_quality_bars_on_8_of_10_seeds():
+    import benchmarks
+
+    for result in benchmarks.quality_bars(workers=2):
+        assert result["met"] and len(result["per_seed"]) == 10, result
 
 
 def test_same_seed_gives_bitwise_identical_training():
