@@ -1,14 +1,14 @@
-"""Tests of the experiment: saved runs, resume, locks, signals, statistics, command line."""
+"""Tests of reproduce.py, the experiment: configs and what each run reads, the experts and
+their demonstrations, one run, the sweep of Figure 3 (saved, resumed, recomputed when its
+inputs or its code change), the checks before any work, and the Dask path."""
 
 import concurrent.futures
 import dataclasses
 import json
-import math
 import os
-import signal
+import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,15 +16,16 @@ import pytest
 
 import dqn_numpy as dq
 import envs
+import figures
 import reproduce as rp
+import smmotil
+import sweep
 
-# =========================================================================================
-# 4. reproduce.py: the experiment, its sweep, and what users do to it
-# =========================================================================================
-_RP_REPO = Path(__file__).resolve().parent
+REPO = Path(__file__).resolve().parent
+TINY = rp.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
 
 
-def _rp_random_expert_set(setting, steps=40, seed=0):
+def random_expert_set(setting, steps=40, seed=0):
     """Short random-policy demonstrations of the five experts: fast stand-ins for tests."""
     rng = np.random.default_rng(seed)
     env_name, _ = rp.SETTINGS[setting]
@@ -37,7 +38,7 @@ def _rp_random_expert_set(setting, steps=40, seed=0):
     return rp.ExpertSet(setting, tuple(states), tuple(meta))
 
 
-class _RpCountingExecutor(concurrent.futures.ThreadPoolExecutor):
+class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
     """Any Executor works; this one also records which runs it is asked to compute."""
 
     def __init__(self):
@@ -50,163 +51,362 @@ class _RpCountingExecutor(concurrent.futures.ThreadPoolExecutor):
         return super().submit(fn, *args, **kwargs)
 
 
-_RP_TINY = rp.ExperimentConfig(episodes=3, final_window=2, moving_window=2,
-                               bootstrap_samples=200)
-
-
-def _rp_quiet(line):
+def quiet(line):
     pass
 
 
-def _rp_run(tmp_path, executor, expert_sets, methods=("scotil", "smmotil", "random"),
-            config=_RP_TINY, progress=_rp_quiet):
-    return rp.run_experiment(["pendulum-length"], list(methods), seeds=2, executor=executor,
+@pytest.fixture
+def plots(monkeypatch):
+    """The figures are test_figures.py's: here they are recorded, not drawn (fast)."""
+    calls = []
+    monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: calls.append(folder))
+    return calls
+
+
+def sweep_of(tmp_path, executor, expert_sets, methods=("scotil", "smmotil", "random"),
+             config=TINY, progress=quiet, seeds=2):
+    return rp.run_experiment(["pendulum-length"], list(methods), seeds=seeds, executor=executor,
                              results_dir=tmp_path, config=config, expert_sets=expert_sets,
                              progress=progress)
 
 
-def _rp_files(folder, pattern="*__seed*.npz"):
+def run_files(folder, pattern="*__seed*.npz"):
     return sorted(p.name for p in Path(folder).glob(pattern))
 
 
-def test_tiny_experiment_writes_every_run_summary_and_figures(tmp_path):
-    sets = {"pendulum-length": _rp_random_expert_set("pendulum-length")}
-    with _RpCountingExecutor() as ex:
-        summary = _rp_run(tmp_path, ex, sets)
-    assert len(ex.submitted) == 6
-    names = _rp_files(tmp_path)
-    assert [n.rsplit("__", 1)[0] for n in names] == sorted(
-        [f"pendulum-length__{m}__seed{s:03d}" for m in ("scotil", "smmotil") for s in (0, 1)]
+@pytest.fixture(scope="module")
+def pendulum_sets():
+    return {"pendulum-length": random_expert_set("pendulum-length")}
+
+
+# ---------------------------------------------------------------------------------------
+# The sweep: every run saved, the summary written, runs reused or recomputed
+# ---------------------------------------------------------------------------------------
+def test_tiny_experiment_saves_every_run_and_the_summary(tmp_path, pendulum_sets, plots):
+    with CountingExecutor() as ex:
+        summary = sweep_of(tmp_path, ex, pendulum_sets)
+    assert sorted(ex.submitted) == sorted(
+        [("pendulum-length", m, s) for m in rp.METHODS for s in (0, 1)]
+        + [("Pendulum", "random", s) for s in (0, 1)])
+    assert [n.rsplit("__", 1)[0] for n in run_files(tmp_path)] == sorted(
+        [f"pendulum-length__{m}__seed{s:03d}" for m in rp.METHODS for s in (0, 1)]
         + [f"Pendulum__random__seed{s:03d}" for s in (0, 1)])
     on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk == json.loads(json.dumps(summary))
     assert on_disk["settings"]["pendulum-length"]["methods"].keys() == {"scotil", "smmotil", "random"}
-    assert (tmp_path / "figure3.png").stat().st_size > 1000
-    assert (tmp_path / "figure3_pendulum-length.png").stat().st_size > 1000
-    assert not list(tmp_path.glob("*.tmp"))
-    curve = summary["settings"]["pendulum-length"]["methods"]["smmotil"]["curve_mean"]
-    assert len(curve) == _RP_TINY.episodes and np.all(np.isfinite(curve))
+    assert on_disk["code"] == sweep.source_digests(
+        [REPO / f for f in ("reproduce.py", "experts.py", "smmotil.py", "envs.py", "dqn_numpy.py")])
+    assert on_disk["computed_runs"] == 6 and on_disk["failures"] == []
+    assert on_disk["config"]["episodes"] == 3.0
+    assert plots == [tmp_path] and not list(tmp_path.glob("*.tmp"))
     entry = summary["settings"]["pendulum-length"]
-    for key in ("smmotil_minus_scotil", "smmotil_minus_scotil_whole_run"):
-        assert entry[key]["ci_low"] <= entry[key]["difference"] <= entry[key]["ci_high"]
     saved = [np.load(p)["return"] for p in sorted(tmp_path.glob("pendulum-length__scotil__*.npz"))]
-    assert np.isclose(entry["methods"]["scotil"]["whole_run_mean"],
-                      np.mean([np.mean(r) for r in saved]), rtol=1e-12)
+    assert entry["methods"]["scotil"]["whole_run_mean"] == pytest.approx(
+        np.mean([np.mean(r) for r in saved]), rel=1e-12)
+    assert entry["methods"]["scotil"]["final_mean"] == pytest.approx(
+        np.mean([np.mean(r[-2:]) for r in saved]), rel=1e-12)
 
 
-def test_resume_recomputes_only_missing_or_damaged_runs_and_says_why(tmp_path):
-    sets = {"pendulum-length": _rp_random_expert_set("pendulum-length")}
-    with _RpCountingExecutor() as ex:
-        first = _rp_run(tmp_path, ex, sets)
-    with _RpCountingExecutor() as ex:
-        again = _rp_run(tmp_path, ex, sets)
-    assert ex.submitted == []
+def test_the_figures_and_summary_go_to_figures_dir_too(tmp_path, pendulum_sets, plots):
+    rp.run_experiment(["pendulum-length"], ["random"], 1, results_dir=tmp_path / "r",
+                      figures_dir=tmp_path / "f", config=TINY, progress=quiet)
+    assert plots == [tmp_path / "f"]
+    assert (tmp_path / "r" / "summary.json").read_text() == (tmp_path / "f" / "summary.json").read_text()
+
+
+def test_resume_recomputes_only_missing_or_damaged_runs_and_says_why(tmp_path, pendulum_sets, plots):
+    with CountingExecutor() as ex:
+        first = sweep_of(tmp_path, ex, pendulum_sets)
+    with CountingExecutor() as ex:
+        again = sweep_of(tmp_path, ex, pendulum_sets)
+    assert ex.submitted == [] and again["computed_runs"] == 0
     assert again["settings"] == first["settings"]
-    smmotil_1 = next(tmp_path.glob("pendulum-length__smmotil__seed001__*.npz"))
-    scotil_0 = next(tmp_path.glob("pendulum-length__scotil__seed000__*.npz"))
-    smmotil_1.unlink()
-    scotil_0.write_bytes(b"not an npz file")
+    next(tmp_path.glob("pendulum-length__smmotil__seed001__*.npz")).unlink()
+    next(tmp_path.glob("pendulum-length__scotil__seed000__*.npz")).write_bytes(b"not an npz")
     lines = []
-    with _RpCountingExecutor() as ex:
-        resumed = _rp_run(tmp_path, ex, sets, progress=lines.append)
+    with CountingExecutor() as ex:
+        resumed = sweep_of(tmp_path, ex, pendulum_sets, progress=lines.append)
     assert sorted(ex.submitted) == [("pendulum-length", "scotil", 0),
                                     ("pendulum-length", "smmotil", 1)]
-    assert any(scotil_0.name in line and "unreadable" in line for line in lines)
+    assert any(line.startswith("recomputing pendulum-length__scotil__seed000: unreadable")
+               for line in lines), lines
     assert resumed["settings"] == first["settings"]
 
 
 @pytest.mark.parametrize("damage, reason", [
     (lambda h: h.pop("imitation_return"), "'imitation_return' is missing"),
-    (lambda h: h.update(length=h["length"][:-1]), "'length' has dtype int64 and shape"),
-    (lambda h: h.update(**{"return": h["return"].astype(np.int64)}), "'return' has dtype int64"),
+    (lambda h: h.update(length=h["length"][:-1]), "'length' has dtype int64 and shape (2,)"),
+    (lambda h: h.update(**{"return": h["return"].astype(np.float32)}), "'return' has dtype float32"),
     (lambda h: h["return"].__setitem__(0, np.nan), "'return' is not finite"),
-    (lambda h: h.update(seconds=np.array([1.0, 2.0])), "'seconds' has dtype float64 and shape (2,)"),
+    (lambda h: h.update(greedy_lengths=h["greedy_lengths"][:2]), "'greedy_lengths' has dtype"),
 ])
-def test_saved_run_missing_or_misshapen_arrays_is_recomputed(tmp_path, damage, reason):
-    sets = {"pendulum-length": _rp_random_expert_set("pendulum-length")}
-    with _RpCountingExecutor() as ex:
-        first = _rp_run(tmp_path, ex, sets, methods=("smmotil",))
+def test_saved_run_with_a_wrong_array_is_recomputed(tmp_path, pendulum_sets, plots, damage, reason):
+    with CountingExecutor() as ex:
+        first = sweep_of(tmp_path, ex, pendulum_sets, methods=("smmotil",), seeds=1)
     path = next(tmp_path.glob("pendulum-length__smmotil__seed000__*.npz"))
     with np.load(path) as f:
         history = {k: np.array(f[k]) for k in f.files}
     damage(history)
     np.savez(path, **history)
     lines = []
-    with _RpCountingExecutor() as ex:
-        again = _rp_run(tmp_path, ex, sets, methods=("smmotil",), progress=lines.append)
+    with CountingExecutor() as ex:
+        again = sweep_of(tmp_path, ex, pendulum_sets, methods=("smmotil",), seeds=1,
+                         progress=lines.append)
     assert ex.submitted == [("pendulum-length", "smmotil", 0)]
-    assert any(path.name in line and reason in line for line in lines), lines
+    assert any(line.startswith("recomputing pendulum-length__smmotil__seed000: array " + reason)
+               for line in lines), lines
     assert again["settings"] == first["settings"]
+    with np.load(path) as f:
+        assert f["return"].dtype == np.float64 and np.all(np.isfinite(f["return"]))
 
 
-def test_saved_run_with_other_config_is_recomputed_and_both_are_kept(tmp_path):
-    sets = {"pendulum-length": _rp_random_expert_set("pendulum-length")}
-    with _RpCountingExecutor() as ex:
-        _rp_run(tmp_path, ex, sets, methods=("scotil",))
-    other = dataclasses.replace(_RP_TINY, episodes=4)
-    with _RpCountingExecutor() as ex:
-        second = _rp_run(tmp_path, ex, sets, methods=("scotil",), config=other)
+def test_saved_run_with_other_config_is_recomputed_and_both_are_kept(tmp_path, pendulum_sets, plots):
+    with CountingExecutor() as ex:
+        sweep_of(tmp_path, ex, pendulum_sets, methods=("scotil",))
+    other = dataclasses.replace(TINY, episodes=4)
+    with CountingExecutor() as ex:
+        second = sweep_of(tmp_path, ex, pendulum_sets, methods=("scotil",), config=other)
     assert len(ex.submitted) == 2
-    assert len(_rp_files(tmp_path)) == 4  # the 3-episode runs are not overwritten
+    assert len(run_files(tmp_path)) == 4  # the 3-episode runs are not overwritten
     assert len(second["settings"]["pendulum-length"]["methods"]["scotil"]["curve_mean"]) == 4
-    with _RpCountingExecutor() as ex:
-        _rp_run(tmp_path, ex, sets, methods=("scotil",))
+    with CountingExecutor() as ex:
+        sweep_of(tmp_path, ex, pendulum_sets, methods=("scotil",))
     assert ex.submitted == []
 
 
-def test_changing_only_other_runs_inputs_recomputes_nothing(tmp_path):
-    sets = {"pendulum-length": _rp_random_expert_set("pendulum-length")}
-    with _RpCountingExecutor() as ex:
-        _rp_run(tmp_path, ex, sets, methods=("scotil", "random"))
+def test_other_demonstrations_recompute_the_imitation_runs_only(tmp_path, pendulum_sets, plots):
+    with CountingExecutor() as ex:
+        sweep_of(tmp_path, ex, pendulum_sets, methods=("scotil", "random"), seeds=1)
+    other = {"pendulum-length": random_expert_set("pendulum-length", seed=1)}
+    with CountingExecutor() as ex:
+        sweep_of(tmp_path, ex, other, methods=("scotil", "random"), seeds=1)
+    assert ex.submitted == [("pendulum-length", "scotil", 0)]
+
+
+def test_changing_only_other_runs_inputs_recomputes_nothing(tmp_path, pendulum_sets, plots):
+    with CountingExecutor() as ex:
+        sweep_of(tmp_path, ex, pendulum_sets, methods=("scotil", "random"))
     # the constant reward is an input of the constant control only; windows feed the summary
-    other = dataclasses.replace(_RP_TINY, constant_reward=0.9, final_window=1)
-    with _RpCountingExecutor() as ex:
-        _rp_run(tmp_path, ex, sets, methods=("scotil", "random"), config=other)
-    assert ex.submitted == []
+    other = dataclasses.replace(TINY, constant_reward=0.9, final_window=1, smmotil_part="tuple")
+    with CountingExecutor() as ex:
+        summary = sweep_of(tmp_path, ex, pendulum_sets, methods=("scotil", "random"), config=other)
+    assert ex.submitted == [] and summary["config"]["final_window"] == 1.0
+
+
+def test_serial_and_pooled_sweeps_give_the_same_summary(tmp_path, pendulum_sets, plots):
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as ex:
+        serial = sweep_of(tmp_path / "serial", ex, pendulum_sets)
+    pooled = sweep_of(tmp_path / "pooled", None, pendulum_sets)  # the default process pool
+    assert pooled["settings"] == serial["settings"]
+
+
+def test_a_crashing_run_is_reported_and_does_not_lose_the_others(tmp_path, monkeypatch, plots):
+    def crash(spec, demonstrations=None):
+        if spec["seed"] == 1:
+            raise ArithmeticError("boom")
+        return real(spec, demonstrations)
+
+    real = rp.run_task
+    monkeypatch.setattr(rp, "run_task", crash)
+    with pytest.raises(RuntimeError, match=r"'Pendulum', 'random', 1"):
+        rp.run_experiment(["pendulum-length"], ["random"], 2, executor=CountingExecutor(),
+                          results_dir=tmp_path, config=TINY, progress=quiet)
+    assert [n.split("__")[2] for n in run_files(tmp_path)] == ["seed000"]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["failures"][0][:3] == ["Pendulum", "random", 1]
+    assert "boom" in summary["failures"][0][3]
+    assert summary["settings"]["pendulum-length"]["methods"]["random"]["n_seeds"] == 1
+
+
+# ---------------------------------------------------------------------------------------
+# What each run reads: the spec, and so the cache key, follows exactly those fields
+# ---------------------------------------------------------------------------------------
+PENDULUM_RUNS = {"scotil": "pendulum-length", "smmotil": "pendulum-length",
+                 **{c: "Pendulum" for c in rp.CONTROLS}}
+CARTPOLE_RUNS = {"scotil": "cartpole-length", "smmotil": "cartpole-length",
+                 **{c: "CartPole" for c in rp.CONTROLS}}
+ALL = set(rp.RUN_KINDS)
+READERS = {  # field: (a value other than the default, the run kinds whose spec reads it)
+    "episodes": (40, ALL),
+    "n_directions": (5, {"scotil", "smmotil"}),
+    "reward_alpha": (2.0, {"scotil", "smmotil"}),
+    "reward_beta": (0.2, {"scotil", "smmotil"}),
+    "reward_transform": ("negative", {"scotil", "smmotil"}),
+    "smmotil_part": ("tuple", {"smmotil"}),
+    "scotil_atoms": (50, {"scotil"}),
+    "scotil_exact_pool": (True, {"scotil"}),
+    "constant_reward": (0.9, {"constant", "true_reward_matched"}),
+    "moving_window": (5, set()),
+    "final_window": (5, set()),
+    "pendulum_version": ("v1", "Pendulum"),  # every run on Pendulum, none on CartPole
+    "bootstrap_samples": (100, set()),
+    "confidence": (0.9, set()),
+    "dqn": (dq.DQNConfig(lr=2e-3), ALL - {"random"}),
+}
+EXPERT_SETS = {s: random_expert_set(s) for s in ("pendulum-length", "cartpole-length")}
+
+
+def _keys(config, runs):
+    out = {}
+    for method, group in runs.items():
+        demos = EXPERT_SETS[group] if method in rp.METHODS else None
+        task = rp.make_task(group, method, 0, config, demos)
+        assert task.spec == rp.run_spec(group, method, 0, config, demos)
+        out[method] = (json.dumps(sweep.canonical(task.spec), sort_keys=True),
+                       sweep.result_file("r", task))
+    return out
+
+
+def test_every_config_field_is_listed_with_the_runs_that_read_it():
+    assert set(READERS) == {f.name for f in dataclasses.fields(rp.ExperimentConfig)}
+
+
+@pytest.mark.parametrize("field", list(READERS))
+def test_a_field_changes_the_spec_and_cache_key_of_exactly_the_runs_that_read_it(field):
+    value, readers = READERS[field]
+    base = rp.ExperimentConfig()
+    changed = dataclasses.replace(base, **{field: value})
+    assert getattr(changed, field) != getattr(base, field)
+    for runs, env_name in ((PENDULUM_RUNS, "Pendulum"), (CARTPOLE_RUNS, "CartPole")):
+        before, after = _keys(base, runs), _keys(changed, runs)
+        expected = (ALL if readers == env_name else set()) if isinstance(readers, str) else readers
+        differ = {m for m in runs if before[m][0] != after[m][0]}
+        assert differ == expected, (env_name, differ)
+        assert {m for m in runs if before[m][1] != after[m][1]} == expected
+
+
+@pytest.mark.parametrize("dqn", [None, dq.DQNConfig(), dq.DQNConfig(seed=7),
+                                 dq.DQNConfig(eval_every=3, keep_best=True)])
+def test_dqn_fields_that_each_run_sets_itself_leave_every_key_alone(dqn):
+    base = rp.ExperimentConfig()
+    assert _keys(dataclasses.replace(base, dqn=dqn), PENDULUM_RUNS) == _keys(base, PENDULUM_RUNS)
 
 
 @pytest.mark.parametrize("a, b", [
     (rp.ExperimentConfig(reward_alpha=1), rp.ExperimentConfig(reward_alpha=1.0)),
-    (rp.ExperimentConfig(dqn=None), rp.ExperimentConfig(dqn=dq.DQNConfig())),
-    (rp.ExperimentConfig(dqn=dq.DQNConfig(seed=7)), rp.ExperimentConfig()),
     (rp.ExperimentConfig(dqn=dq.DQNConfig(lr=0.001)), rp.ExperimentConfig(dqn=dq.DQNConfig(lr=1e-3))),
+    (rp.ExperimentConfig(n_directions=np.int64(50)), rp.ExperimentConfig()),
 ])
-def test_configs_equal_in_value_have_one_digest(a, b):
-    assert rp.config_digest(a) == rp.config_digest(b)
-    assert rp.config_digest(a, "scotil") == rp.config_digest(b, "scotil")
+def test_configs_equal_in_value_have_one_cache_key(a, b):
+    assert _keys(a, PENDULUM_RUNS) == _keys(b, PENDULUM_RUNS)
 
 
-def test_configs_that_differ_have_different_digests():
-    base = rp.ExperimentConfig()
-    assert rp.config_digest(base) != rp.config_digest(dataclasses.replace(base, reward_beta=2.0))
-    assert rp.config_digest(base) != rp.config_digest(
-        dataclasses.replace(base, dqn=dq.DQNConfig(lr=2e-3)))
-    # a field a run kind does not read leaves that kind's digest alone
-    changed = dataclasses.replace(base, constant_reward=0.9)
-    assert rp.config_digest(base, "scotil") == rp.config_digest(changed, "scotil")
-    assert rp.config_digest(base, "constant") != rp.config_digest(changed, "constant")
+def test_a_run_is_keyed_by_its_seed_group_and_demonstrations():
+    config = rp.ExperimentConfig()
+    demos = EXPERT_SETS["pendulum-length"]
+    key = sweep.result_file("r", rp.make_task("pendulum-length", "scotil", 0, config, demos))
+    assert key != sweep.result_file("r", rp.make_task("pendulum-length", "scotil", 1, config, demos))
+    assert key != sweep.result_file("r", rp.make_task("pendulum-mass", "scotil", 0, config, dataclasses.replace(demos, setting="pendulum-mass")))
+    assert key != sweep.result_file("r", rp.make_task("pendulum-length", "scotil", 0, config,
+                                                      random_expert_set("pendulum-length", 10, 1)))
 
 
+def test_the_cache_key_carries_the_digest_of_each_file_a_run_executes():
+    task = rp.make_task("Pendulum", "random", 0, TINY)
+    assert set(task.code) == {"reproduce.py", "experts.py", "smmotil.py", "envs.py", "dqn_numpy.py"}
+    assert task.code == sweep.source_digests([REPO / name for name in task.code])
+
+
+# ---------------------------------------------------------------------------------------
+# Every choice reaches its run: what the run computes changes with it, and only with it
+# ---------------------------------------------------------------------------------------
+NO_LEARNING = dq.DQNConfig(learning_starts=10**6)
+FAST_LEARNING = dq.DQNConfig(learning_starts=20, batch_size=8)
+CHOICE_SETS = {s: random_expert_set(s, steps=60) for s in ("pendulum-length", "cartpole-length")}
+
+
+def _history(config, method, group):
+    """What the run computes: its whole history, and the Pendulum version of its env."""
+    demos = CHOICE_SETS.get(group)
+    spec = rp.run_spec(group, method, 0, config, demos if method in rp.METHODS else None)
+    history, _ = rp.run(spec, demos.states if method in rp.METHODS else None)
+    return history
+
+
+def _same(a, b):
+    return a.keys() == b.keys() and all(
+        np.shape(a[k]) == np.shape(b[k]) and np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+
+
+CHANGES = [  # (field, value, base dqn and episodes, the run kinds whose output must change)
+    ("episodes", 2, (NO_LEARNING, 1), ALL),
+    ("n_directions", 2, (NO_LEARNING, 1), {"scotil", "smmotil"}),
+    ("reward_alpha", 2.0, (NO_LEARNING, 1), {"scotil", "smmotil"}),
+    ("reward_beta", 0.2, (NO_LEARNING, 1), {"scotil", "smmotil"}),
+    ("reward_transform", "negative", (NO_LEARNING, 1), {"scotil", "smmotil"}),
+    ("smmotil_part", "tuple", (NO_LEARNING, 1), {"smmotil"}),
+    ("scotil_atoms", 7, (NO_LEARNING, 1), {"scotil"}),
+    ("scotil_exact_pool", True, (NO_LEARNING, 1), {"scotil"}),
+    ("constant_reward", 0.9, (FAST_LEARNING, 2), {"constant", "true_reward_matched"}),
+    ("dqn", dq.DQNConfig(learning_starts=20, batch_size=8, lr=0.05), (FAST_LEARNING, 2),
+     ALL - {"random"}),
+]
+
+
+@pytest.mark.parametrize("field, value, base, kinds", CHANGES)
+def test_a_config_choice_changes_what_its_runs_compute_and_nothing_else(field, value, base, kinds):
+    dqn, episodes = base
+    base = dataclasses.replace(TINY, episodes=episodes, final_window=1, moving_window=1, dqn=dqn)
+    changed = dataclasses.replace(base, **{field: value})
+    for method, group in PENDULUM_RUNS.items():
+        a, b = _history(base, method, group), _history(changed, method, group)
+        assert _same(a, _history(base, method, group)), method  # left alone: the same
+        assert _same(a, b) == (method not in kinds), (field, method)
+
+
+def test_the_pendulum_version_reaches_every_pendulum_runs_env(monkeypatch):
+    made = []
+    real = rp._make_env
+
+    def recording(env_name, params, pendulum_version=None):
+        env = real(env_name, params, pendulum_version)
+        made.append(getattr(env, "version", None))
+        return env
+
+    monkeypatch.setattr(rp, "_make_env", recording)
+    config = dataclasses.replace(TINY, episodes=1, final_window=1, moving_window=1,
+                                 dqn=NO_LEARNING)
+    for version in ("v0", "v1"):
+        for method, group in PENDULUM_RUNS.items():
+            made.clear()
+            _history(dataclasses.replace(config, pendulum_version=version), method, group)
+            assert made == [version], (method, made)
+    made.clear()
+    _history(dataclasses.replace(config, pendulum_version="v1"), "random", "CartPole")
+    assert made == [None]
+
+
+def test_the_summary_only_fields_change_the_summary_and_no_run(tmp_path, pendulum_sets, plots):
+    config = dataclasses.replace(TINY, episodes=6, final_window=3, moving_window=3)
+    base = sweep_of(tmp_path, None, pendulum_sets, config=config, seeds=3)
+    for field, value in (("final_window", 2), ("moving_window", 2), ("bootstrap_samples", 300),
+                         ("confidence", 0.8)):
+        with CountingExecutor() as ex:
+            other = sweep_of(tmp_path, ex, pendulum_sets,
+                             config=dataclasses.replace(config, **{field: value}), seeds=3)
+        assert ex.submitted == [], field
+        assert other["settings"] != base["settings"], field
+    assert sweep_of(tmp_path, None, pendulum_sets, config=config, seeds=3)["settings"] == base["settings"]
+
+
+# ---------------------------------------------------------------------------------------
+# One run
+# ---------------------------------------------------------------------------------------
 def test_same_seed_gives_the_same_curve_bit_for_bit():
-    sets = _rp_random_expert_set("cartpole-length")
-    a = rp.run_single("cartpole-length", "smmotil", 3, _RP_TINY, sets)
-    b = rp.run_single("cartpole-length", "smmotil", 3, _RP_TINY, sets)
+    sets = random_expert_set("cartpole-length")
+    a, _ = rp.imitate("smmotil", "cartpole-length", 3, TINY, sets)
+    b, _ = rp.imitate("smmotil", "cartpole-length", 3, TINY, sets)
+    c, _ = rp.imitate("smmotil", "cartpole-length", 4, TINY, sets)
     assert np.array_equal(a["return"], b["return"])
     assert np.array_equal(a["imitation_return"], b["imitation_return"])
-
-
-def test_serial_and_pooled_sweeps_give_the_same_summary(tmp_path):
-    sets = {"pendulum-length": _rp_random_expert_set("pendulum-length")}
-    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as ex:
-        serial = _rp_run(tmp_path / "serial", ex, sets)
-    pooled = _rp_run(tmp_path / "pooled", None, sets)  # the default process pool
-    assert pooled["settings"] == serial["settings"]
+    assert not np.array_equal(a["imitation_return"], c["imitation_return"])
 
 
 @pytest.mark.parametrize("method", rp.METHODS)
-def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method):
-    sets = _rp_random_expert_set("pendulum-length")
-    config = dataclasses.replace(_RP_TINY, episodes=2)
-    history, agent = rp.imitate(method, "pendulum-length", 0, config, sets)
+def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method, pendulum_sets):
+    config = dataclasses.replace(TINY, episodes=2)
+    history, agent = rp.imitate(method, "pendulum-length", 0, config,
+                                pendulum_sets["pendulum-length"])
     stored = agent.buffer.stored()["reward"]
     assert len(stored) == int(history["length"].sum()) == 400
     # Pendulum's true reward is <= 0 on every step; the imitation rewards are in (0, alpha]
@@ -216,342 +416,29 @@ def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method)
     assert np.isclose(stored.sum(dtype=np.float64), history["imitation_return"].sum(), rtol=1e-6)
 
 
-def test_a_crashing_run_is_reported_and_does_not_lose_the_others(tmp_path):
-    bad = _rp_random_expert_set("pendulum-length")
-    bad = rp.ExpertSet(bad.setting, (bad.states[0][:, :2],) + bad.states[1:], bad.meta)
-    with pytest.raises(RuntimeError, match=r"pendulum-length', 'scotil', 0"):
-        _rp_run(tmp_path, _RpCountingExecutor(), {"pendulum-length": bad},
-                methods=("scotil", "random"))
-    assert len(list(tmp_path.glob("Pendulum__random__seed*.npz"))) == 2
+def test_run_task_saves_the_arrays_make_task_declares(tmp_path, pendulum_sets):
+    demos = pendulum_sets["pendulum-length"]
+    for group, method in (("pendulum-length", "smmotil"), ("Pendulum", "constant"),
+                          ("Pendulum", "random")):
+        task = rp.make_task(group, method, 0, TINY, demos if method in rp.METHODS else None)
+        out = task.fn(*task.args)
+        assert set(task.arrays) <= set(out)
+        path = tmp_path / "x.npz"
+        np.savez(path, **out, meta=np.array(json.dumps(sweep.canonical(
+            {"name": task.name, "spec": task.spec, "code": task.code}))))
+        assert sweep.load_result(path, task)[1] is None, method
+    assert out["length"].dtype == np.int64 and out["return"].shape == (3,)
 
 
-def test_cached_expert_demonstrations_load_and_match_table_1():
-    for setting in rp.SETTINGS:
-        expert_set = rp.load_experts(setting)
-        assert [m["params"] for m in expert_set.meta] == list(rp.expert_params(setting))
-        for s, m in zip(expert_set.states, expert_set.meta):
-            assert len(s) == m["demo_length"]
-
-
-def test_demonstration_file_with_wrong_dimension_is_rejected(tmp_path):
-    sets = _rp_random_expert_set("cartpole-mass")
-    rp.save_experts(sets, tmp_path)
-    assert rp.load_experts("cartpole-mass", tmp_path).digest() == sets.digest()
-    broken = rp.ExpertSet(sets.setting, (sets.states[0][:, :3],) + sets.states[1:], sets.meta)
-    rp.save_experts(broken, tmp_path)
-    with pytest.raises(ValueError, match=r"states_0 must have shape \(T >= 1, 4\)"):
-        rp.load_experts("cartpole-mass", tmp_path)
-
-
-def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
-    path = tmp_path / "summary.json"
-    path.write_text("old")
-
-    def half_then_fail(f):
-        f.write(b"new, half")
-        raise OSError("disk full")
-
-    with pytest.raises(OSError, match="disk full"):
-        rp._atomic_write(path, half_then_fail)
-    assert path.read_text() == "old"
-    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
-
-
-# ---------------------------------------------------------------------------------------
-# One sweep per results dir
-# ---------------------------------------------------------------------------------------
-def test_second_sweep_in_the_same_results_dir_is_refused_naming_dir_and_holder(tmp_path):
-    with rp._sweep_lock(tmp_path, _rp_quiet):
-        with pytest.raises(RuntimeError, match=rf"process {os.getpid()}\) is running in {tmp_path}"):
-            rp.run_experiment(["pendulum-length"], ["random"], 1, results_dir=tmp_path,
-                              config=_RP_TINY, progress=_rp_quiet)
-    rp.run_experiment(["pendulum-length"], ["random"], 1, results_dir=tmp_path,
-                      config=_RP_TINY, progress=_rp_quiet)  # released: runs
-
-
-def test_lock_left_by_a_dead_process_is_taken_over_and_says_so(tmp_path):
-    (tmp_path / ".sweep.lock").write_text("999999")
-    (tmp_path / "x.npz.123.tmp").write_bytes(b"half a file")
-    lines = []
-    rp.run_experiment(["pendulum-length"], ["random"], 1, results_dir=tmp_path,
-                      config=_RP_TINY, progress=lines.append)
-    assert any("taking over the lock" in line and "999999" in line for line in lines)
-    assert not list(tmp_path.glob("*.tmp"))
-    assert (tmp_path / ".sweep.lock").read_text() == ""
-
-
-# ---------------------------------------------------------------------------------------
-# Bad input: a clear error naming the argument, expected and given
-# ---------------------------------------------------------------------------------------
-_RP_BAD = [
-    ({"settings": ["pendulum-size"]}, ValueError, r"settings must be one of .*got 'pendulum-size'"),
-    ({"settings": "pendulum-length"}, TypeError, r"settings must be a list of names .*got 'pendulum-length'"),
-    ({"methods": ["gail"]}, ValueError, r"methods must be one of .*got 'gail'"),
-    ({"methods": ["random", "random"]}, ValueError, r"methods must be non-empty and without repeats"),
-    ({"seeds": 0}, ValueError, r"seeds must be an int >= 1, got 0"),
-    ({"seeds": 2.0}, TypeError, r"seeds must be an int >= 1 or a list of distinct ints >= 0, got 2.0 \(float\)"),
-    ({"seeds": [1, -2]}, ValueError, r"seeds must be an int >= 0, got -2"),
-    ({"seeds": [0, 0, 1]}, ValueError, r"seeds must be non-empty and without repeats .*\[0, 0, 1\]"),
-    ({"seeds": []}, ValueError, r"seeds must be non-empty"),
-    ({"episodes": 2.5}, TypeError, r"episodes must be an int >= 1, got 2.5 \(float\)"),
-    ({"episodes": 1}, ValueError, r"final_window must be <= episodes \(1\), got 2"),
-    ({"config": {"episodes": 3}}, TypeError, r"config must be an ExperimentConfig or None, got dict"),
-    ({"progress": None}, TypeError, r"progress must be a callable .*got None"),
-    ({"executor": "pool"}, TypeError, r"executor must be a concurrent.futures.Executor or None, got str"),
-    ({"methods": ["scotil"], "expert_sets": {"pendulum-length": [np.zeros((3, 3))]}}, TypeError,
-     r"expert_sets\['pendulum-length'\] must be an ExpertSet, got list"),
-    ({"methods": ["scotil"], "expert_sets": [1]}, TypeError, r"expert_sets must be a dict"),
-    ({"methods": ["scotil"], "expert_sets": {}}, ValueError, r"expert_sets has no demonstrations for 'pendulum-length'"),
-]
-
-
-@pytest.mark.parametrize("kwargs, error, match", _RP_BAD)
-def test_run_experiment_rejects_bad_arguments_naming_them(tmp_path, kwargs, error, match):
-    args = {"settings": ["pendulum-length"], "methods": ["random"], "seeds": 1,
-            "results_dir": tmp_path, "config": _RP_TINY, "progress": _rp_quiet, **kwargs}
-    with pytest.raises(error, match=match):
-        rp.run_experiment(**args)
-    assert not list(tmp_path.glob("*.npz"))
-
-
-@pytest.mark.parametrize("kwargs, error, match", [
-    ({"scotil_exact_pool": "no"}, TypeError, r"scotil_exact_pool must be a bool, got 'no'"),
-    ({"scotil_exact_pool": 1}, TypeError, r"scotil_exact_pool must be a bool, got 1"),
-    ({"episodes": 5}, ValueError, r"final_window must be <= episodes \(5\), got 30"),
-    ({"episodes": 0}, ValueError, r"episodes must be an int >= 1, got 0"),
-    ({"n_directions": 2.0}, TypeError, r"n_directions must be an int >= 1, got 2.0"),
-    ({"reward_beta": -1.0}, ValueError, r"reward_beta >= 0"),
-    ({"reward_alpha": float("nan")}, TypeError, r"reward_alpha must be a finite real number"),
-    ({"reward_transform": "log"}, ValueError, r"reward_transform must be one of \['exp', 'negative'\], got 'log'"),
-    ({"smmotil_part": "all"}, ValueError, r"smmotil_part must be one of"),
-    ({"pendulum_version": "v2"}, ValueError, r"pendulum_version must be one of"),
-    ({"confidence": 1.0}, ValueError, r"confidence must be in \(0, 1\), got 1.0"),
-    ({"dqn": {"lr": 1e-3}}, TypeError, r"dqn must be a dqn_numpy.DQNConfig or None, got dict"),
-])
-def test_experiment_config_rejects_bad_fields_naming_them(kwargs, error, match):
-    with pytest.raises(error, match=match):
-        rp.ExperimentConfig(**kwargs)
-
-
-def test_run_experiment_rejects_unwritable_results_dir(tmp_path):
-    blocker = tmp_path / "file"
-    blocker.write_text("")
-    with pytest.raises(ValueError, match="results_dir .* cannot be written"):
-        rp.run_experiment(["pendulum-length"], ["random"], 1, results_dir=blocker / "sub",
-                          config=_RP_TINY, progress=_rp_quiet)
-
-
-# ---------------------------------------------------------------------------------------
-# Command line
-# ---------------------------------------------------------------------------------------
-def test_cli_rejects_bad_option_values_as_usage_errors(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        rp.main(["--seeds", "0", "--methods", "random"])
-    assert exit_info.value.code == 2
-    assert "seeds must be an int >= 1, got 0" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize("argv", [["--seed", "3"], ["--setting", "pendulum-length"],
-                                  ["--quic"]])
-def test_cli_takes_no_abbreviated_options(argv, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        rp.main(argv)
-    assert exit_info.value.code == 2
-    assert "unrecognized arguments" in capsys.readouterr().err
-
-
-def test_only_the_full_default_jobs_write_the_committed_figures():
-    everything = (list(rp.SETTINGS), list(rp.RUN_KINDS))
-    assert rp.cli_paths("figure3", 10, 300, *everything) == (rp.RESULTS_DIR / "full", rp.FIGURES_DIR)
-    assert rp.cli_paths("quick", 3, 100, *everything) == (rp.RESULTS_DIR / "quick",) * 2
-    assert rp.cli_paths("sensitivity", 6, 300, list(rp.SETTINGS), list(rp.SENSITIVITY)) == (
-        rp.RESULTS_DIR / "full", rp.FIGURES_DIR)
-    assert rp.cli_paths("sensitivity", 2, 300, list(rp.SETTINGS), list(rp.SENSITIVITY))[1] \
-        != rp.FIGURES_DIR
-    small = rp.cli_paths("figure3", 1, 30, ["pendulum-length"], ["random"])
-    assert small[0] == small[1] and small[0].parent == rp.RESULTS_DIR
-    assert small[0].name.startswith("custom-")
-    assert small == rp.cli_paths("figure3", 1, 30, ["pendulum-length"], ["random"])  # resumable
-    assert small != rp.cli_paths("figure3", 2, 30, ["pendulum-length"], ["random"])
-    assert rp.cli_paths("figure3", 9, 300, *everything)[1] != rp.FIGURES_DIR
-    assert rp.cli_paths("figure3", 1, 30, ["pendulum-length"], ["random"],
-                        figures_dir="f")[1] == Path("f")
-
-
-def test_small_cli_run_leaves_the_committed_figures_alone(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(rp, "RESULTS_DIR", tmp_path / "results")
-    monkeypatch.setattr(rp, "FIGURES_DIR", tmp_path / "figures")
-    code = rp.main(["--seeds", "1", "--episodes", "30", "--settings", "pendulum-length",
-                    "--methods", "random", "--workers", "1"])
-    assert code == 0
-    assert not (tmp_path / "figures").exists()
-    (custom,) = (tmp_path / "results").iterdir()
-    assert (custom / "summary.json").exists() and (custom / "figure3.png").exists()
-    assert str(custom / "summary.json") in capsys.readouterr().out
-
-
-# ---------------------------------------------------------------------------------------
-# Signals: real processes, each bounded to a few seconds
-# ---------------------------------------------------------------------------------------
-def _rp_group_members(pgid):
-    """PIDs of live (non-zombie) processes in process group `pgid` (Linux /proc)."""
-    members = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z" and int(fields[2]) == pgid:
-            members.append(int(pid))
-    return members
-
-
-def _rp_start_sweep(tmp_path):
-    """A real CLI sweep (2 workers, runs of ~10 s each) in its own session, once it computes."""
-    proc = subprocess.Popen(
-        [sys.executable, "-u", str(_RP_REPO / "reproduce.py"), "--settings", "pendulum-length",
-         "--methods", "scotil", "smmotil", "--seeds", "2", "--episodes", "300", "--workers", "2",
-         "--results-dir", str(tmp_path)],
-        start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    line = proc.stdout.readline()
-    while "to compute" not in line:
-        assert line, proc.stderr.read()
-        line = proc.stdout.readline()
-    deadline = time.monotonic() + 10
-    while len(_rp_group_members(proc.pid)) < 3:  # the parent and its two workers
-        assert time.monotonic() < deadline, "the workers did not start"
-        time.sleep(0.05)
-    return proc
-
-
-def _rp_wait_group_empty(pgid, seconds):
-    deadline = time.monotonic() + seconds
-    while _rp_group_members(pgid):
-        if time.monotonic() > deadline:
-            os.killpg(pgid, signal.SIGKILL)
-            return False
-        time.sleep(0.05)
-    return True
-
-
-_RP_LINUX = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
-                               reason="the signal tests read processes from Linux's /proc")
-
-
-@_RP_LINUX
-@pytest.mark.parametrize("signum, to_group, twice", [
-    (signal.SIGINT, True, False),   # Ctrl-C in a terminal: the whole foreground group
-    (signal.SIGINT, True, True),    # Ctrl-C twice
-    (signal.SIGTERM, False, False),  # kill PID of the parent only
-])
-def test_signal_stops_the_sweep_within_5_s_with_one_line_and_no_worker_left(
-        tmp_path, signum, to_group, twice):
-    proc = _rp_start_sweep(tmp_path)
-    start = time.monotonic()
-    send = (lambda: os.killpg(proc.pid, signum)) if to_group else (lambda: proc.send_signal(signum))
-    send()
-    if twice:
-        time.sleep(0.05)
-        send()
-    try:
-        _, err = proc.communicate(timeout=5)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert time.monotonic() - start < 5
-    # a second Ctrl-C during the interpreter's exit ends it by the signal itself (-2)
-    assert proc.returncode in ((128 + signum, -signum) if twice else (128 + signum,))
-    assert "Traceback" not in err
-    if not twice:
-        assert err.strip().count("\n") == 0, err
-        assert f"0 of 4 runs are saved in {tmp_path}; run the same command again to resume" in err
-    assert _rp_wait_group_empty(proc.pid, 3), "a worker outlived the stopped sweep"
-    assert not list(tmp_path.glob("*.tmp"))
-
-
-@_RP_LINUX
-def test_workers_end_within_seconds_when_the_parent_is_killed(tmp_path):
-    proc = _rp_start_sweep(tmp_path)
-    proc.kill()  # SIGKILL: no handler runs in the parent
-    proc.wait(timeout=5)
-    assert _rp_wait_group_empty(proc.pid, 5), "a worker outlived its killed parent by > 5 s"
-
-
-# ---------------------------------------------------------------------------------------
-# Statistics
-# ---------------------------------------------------------------------------------------
-def test_moving_average_is_the_trailing_mean():
-    x = np.array([1.0, 3.0, 5.0, 7.0, 9.0])
-    assert np.allclose(rp.moving_average(x, 3), [1.0, 2.0, 3.0, 5.0, 7.0])
-
-
-def test_bootstrap_interval_covers_a_known_difference():
-    rng = np.random.default_rng(0)
-    a, b = rng.normal(1.0, 0.1, 50), rng.normal(0.0, 0.1, 50)
-    out = rp.bootstrap_difference(a, b, 2000, 0.95, np.random.default_rng(1))
-    assert out["ci_low"] < out["difference"] < out["ci_high"]
-    assert 0.9 < out["ci_low"] and out["ci_high"] < 1.1
-    assert out["welch_t"] > 30 and 90 < out["welch_df"] < 99
-
-
-def test_spread_ratio_interval_covers_the_true_ratio_of_synthetic_groups():
-    rng = np.random.default_rng(0)
-    a, b = rng.normal(0.0, 3.0, 400), rng.normal(5.0, 1.0, 400)
-    out = rp.spread_ratio(a, b, 4000, 0.95, np.random.default_rng(1))
-    assert out["ci_low"] < 3.0 < out["ci_high"] and out["ci_low"] > 2.5
-    assert math.isclose(out["ratio"], a.std(ddof=1) / b.std(ddof=1), rel_tol=1e-12)
-    same = rp.spread_ratio(b, rng.normal(0.0, 1.0, 400), 4000, 0.95, np.random.default_rng(1))
-    assert same["ci_low"] < 1.0 < same["ci_high"]
-
-
-def test_instability_is_the_mean_absolute_change_over_the_second_half():
-    returns = np.r_[np.linspace(-1000, 0, 50), 10 * (-1.0) ** np.arange(50)]
-    assert rp.instability(returns) == pytest.approx(20.0 * 49 / 49)
-    assert rp.instability(np.full(8, 3.0)) == 0.0
-    assert rp.instability([0.0, 100.0, 5.0, 5.0, 5.0, 6.0]) == pytest.approx(0.5)
-
-
-def test_summary_tests_the_variance_claim_on_runs_with_known_spread():
-    rng = np.random.default_rng(0)
-    seeds, config = list(range(8)), dataclasses.replace(_RP_TINY, episodes=40, bootstrap_samples=2000)
-    results = {}
-    for s in seeds:  # SCOTIL: wide across seeds and jumpy; SMMOTIL: tight and smooth
-        results["pendulum-length", "scotil", s] = {
-            "return": rng.normal(0, 50) + 30 * (-1.0) ** np.arange(40),
-            "imitation_return": np.ones(40), "length": np.full(40, 200)}
-        results["pendulum-length", "smmotil", s] = {
-            "return": rng.normal(0, 5) + np.zeros(40),
-            "imitation_return": np.ones(40), "length": np.full(40, 200)}
-    entry = rp.summarize(results, ["pendulum-length"], ["scotil", "smmotil"], seeds,
-                         config)["settings"]["pendulum-length"]
-    claim = entry["variance_claim"]
-    assert claim["spread_ratio_scotil_over_smmotil"]["ci_low"] > 1.0
-    assert claim["spread_ratio_scotil_over_smmotil"]["verdict"].startswith("SCOTIL more variable")
-    jumps = claim["instability_scotil_minus_smmotil"]
-    assert jumps["scotil_mean"] == pytest.approx(60.0) and jumps["smmotil_mean"] == 0.0
-    assert jumps["verdict"].startswith("SCOTIL more variable")
-
-
-def test_normaliser_is_the_better_true_reward_run():
-    seeds, ep = [0, 1], 3
-    base = {"imitation_return": np.ones(ep), "length": np.full(ep, 10)}
-    results = {("CartPole", "random", s): {**base, "return": np.full(ep, 10.0)} for s in seeds}
-    results.update({("CartPole", "true_reward", s): {**base, "return": np.full(ep, 110.0)}
-                    for s in seeds})
-    results.update({("CartPole", "true_reward_matched", s): {**base, "return": np.full(ep, 160.0)}
-                    for s in seeds})
-    results.update({("cartpole-length", "scotil", s): {**base, "return": np.full(ep, 85.0)}
-                    for s in seeds})
-    entry = rp.summarize(results, ["cartpole-length"],
-                         ["scotil", "true_reward", "true_reward_matched", "random"], seeds,
-                         _RP_TINY)["settings"]["cartpole-length"]
-    assert entry["normaliser"] == "true_reward_matched"
-    assert entry["methods"]["scotil"]["normalised_score"] == pytest.approx(0.5)
-    assert entry["methods"]["true_reward"]["normalised_score"] == pytest.approx(2 / 3)
+def test_an_imitation_run_records_the_greedy_episodes_of_its_final_agent(pendulum_sets):
+    demos = pendulum_sets["pendulum-length"]
+    out = rp.run_task(rp.run_spec("pendulum-length", "scotil", 0, TINY, demos), demos.states)
+    assert out["greedy_lengths"].tolist() == [200] * len(rp.GREEDY_SEEDS)
+    assert out["greedy_states"].shape == (600, 3)
 
 
 def test_matched_true_reward_control_on_cartpole_is_the_constant_control_exactly():
-    config = dataclasses.replace(_RP_TINY, episodes=4, constant_reward=0.6,
+    config = dataclasses.replace(TINY, episodes=4, constant_reward=0.6,
                                  dqn=dq.DQNConfig(learning_starts=40))
     matched = rp.control("true_reward_matched", "CartPole", 1, config)
     constant = rp.control("constant", "CartPole", 1, config)
@@ -561,43 +448,190 @@ def test_matched_true_reward_control_on_cartpole_is_the_constant_control_exactly
     assert not np.array_equal(matched["loss"], unscaled["loss"], equal_nan=True)
 
 
-def test_tiny_sensitivity_study_writes_the_table_json_and_figure(tmp_path):
-    sets = {"pendulum-length": _rp_random_expert_set("pendulum-length")}
-    config = dataclasses.replace(_RP_TINY, episodes=4)
-    with _RpCountingExecutor() as ex:
-        study = rp.run_sensitivity(["pendulum-length"], ["default", "beta=5", "imitation reward"],
-                                   2, executor=ex, results_dir=tmp_path, config=config,
-                                   expert_sets=sets, progress=_rp_quiet)
-    assert len(ex.submitted) == 8  # default and beta=5, 2 methods, 2 seeds; the third reuses
-    cells = study["cells"]["pendulum-length"]
-    assert list(cells) == ["default", "beta=5", "imitation reward"]
-    for t in cells.values():
-        assert t["ci_low"] <= t["difference"] <= t["ci_high"]
-    assert cells["default"]["difference"] != cells["imitation reward"]["difference"]
-    on_disk = json.loads((tmp_path / "sensitivity.json").read_text())
-    assert on_disk["cells"] == json.loads(json.dumps(study["cells"]))
-    assert (tmp_path / "sensitivity.png").stat().st_size > 1000
-    table = rp.format_sensitivity(study).splitlines()
-    assert len(table) == 2 + 3 and table[2].startswith("| pendulum-length | default | ")
-    with _RpCountingExecutor() as ex:  # resumable: nothing to compute the second time
-        again = rp.run_sensitivity(["pendulum-length"], ["default", "beta=5", "imitation reward"],
-                                   2, executor=ex, results_dir=tmp_path, config=config,
-                                   expert_sets=sets, progress=_rp_quiet)
-    assert ex.submitted == [] and again["cells"] == study["cells"]
+def test_the_random_control_plays_uniform_actions_reproducibly():
+    a = rp.control("random", "Pendulum", 0, TINY)
+    b = rp.control("random", "Pendulum", 0, TINY)
+    assert np.array_equal(a["return"], b["return"]) and a["length"].tolist() == [200] * 3
+    assert not np.array_equal(a["return"], rp.control("random", "Pendulum", 1, TINY)["return"])
 
 
-def test_animation_writes_a_gif_with_one_frame_per_stride_that_opens(tmp_path):
-    image = pytest.importorskip("PIL.Image", reason="Pillow (a matplotlib dependency) reads GIFs")
-    rng = np.random.default_rng(0)
-    long, short = rng.normal(size=(9, 4)), rng.normal(size=(3, 4))
-    path = tmp_path / "cartpole.gif"
-    n = rp.animate([long, short], "CartPole", [0.5, 1.0], ["a", "b"], path, stride=2)
-    assert n == 5
-    with image.open(path) as gif:
-        assert gif.format == "GIF" and gif.n_frames == 5
-    angle = np.linspace(0, 2 * np.pi, 6)
-    pendulum = np.c_[np.cos(angle), np.sin(angle), np.zeros(6)]
-    assert rp.animate([pendulum], "Pendulum", [1.0], ["p"], tmp_path / "p.gif", stride=1) == 6
-    assert not list(tmp_path.glob("*.tmp.gif"))
+# ---------------------------------------------------------------------------------------
+# Checks before any work: a clear error naming the argument
+# ---------------------------------------------------------------------------------------
+BAD_SWEEP = [
+    ({"settings": ["pendulum-size"]}, ValueError, "settings"),
+    ({"settings": "pendulum-length"}, TypeError, "settings"),
+    ({"methods": ["gail"]}, ValueError, "methods"),
+    ({"methods": ["random", "random"]}, ValueError, "methods"),
+    ({"seeds": 0}, ValueError, "seeds"),
+    ({"seeds": 2.0}, TypeError, "seeds"),
+    ({"seeds": [1, -2]}, ValueError, "seeds"),
+    ({"seeds": [0, 0, 1]}, ValueError, "seeds"),
+    ({"seeds": []}, ValueError, "seeds"),
+    ({"episodes": 2.5}, TypeError, "episodes"),
+    ({"episodes": 1}, ValueError, "final_window"),
+    ({"config": {"episodes": 3}}, TypeError, "config"),
+    ({"progress": None}, TypeError, "progress"),
+    ({"executor": "pool"}, TypeError, "executor"),
+    ({"results_dir": None}, TypeError, "results_dir"),
+    ({"results_dir": 3}, TypeError, "results_dir"),
+    ({"figures_dir": 3}, TypeError, "figures_dir"),
+    ({"methods": ["scotil"], "expert_sets": {"pendulum-length": [np.zeros((3, 3))]}}, TypeError,
+     "expert_sets"),
+    ({"methods": ["scotil"], "expert_sets": [1]}, TypeError, "expert_sets"),
+    ({"methods": ["scotil"], "expert_sets": {}}, ValueError, "expert_sets"),
+    ({"methods": ["scotil"], "expert_sets": {"pendulum-length": random_expert_set("cartpole-length", 5)}},
+     ValueError, "expert_sets"),
+    ({"methods": ["scotil"], "expert_sets": {"pendulum-length": dataclasses.replace(
+        random_expert_set("cartpole-length", 5), setting="pendulum-length")}}, ValueError, "expert_sets"),
+    ({"methods": ["scotil"], "expert_sets": {"pendulum-length": dataclasses.replace(
+        random_expert_set("pendulum-length", 5), states=random_expert_set("pendulum-length", 5).states[:4])}},
+     ValueError, "expert_sets"),
+]
 
 
+@pytest.mark.parametrize("kwargs, error, name", BAD_SWEEP)
+def test_run_experiment_refuses_bad_arguments_before_any_run(tmp_path, monkeypatch, kwargs, error, name):
+    monkeypatch.setattr(rp, "ensure_experts", lambda *a, **k: pytest.fail("experts before checks"))
+    monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
+    args = {"settings": ["pendulum-length"], "methods": ["random"], "seeds": 1,
+            "results_dir": tmp_path, "config": TINY, "progress": quiet, **kwargs}
+    with pytest.raises(error, match=rf"\b{name}\b"):
+        rp.run_experiment(**args)
+    assert not list(tmp_path.glob("*.npz")) and not (tmp_path / "summary.json").exists()
+
+
+def test_run_experiment_refuses_an_unwritable_results_dir(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(ValueError, match=r"\bresults_dir\b"):
+        rp.run_experiment(["pendulum-length"], ["random"], 1, results_dir=blocker / "sub",
+                          config=TINY, progress=quiet)
+
+
+def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, monkeypatch):
+    import fcntl
+    monkeypatch.setattr(rp, "ensure_experts", lambda *a, **k: pytest.fail("experts trained"))
+    fd = os.open(tmp_path / ".sweep.lock", os.O_RDWR | os.O_CREAT)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(RuntimeError, match=str(tmp_path)):
+            rp.run_experiment(["pendulum-length"], ["scotil"], 1, results_dir=tmp_path,
+                              config=TINY, progress=quiet)
+    finally:
+        os.close(fd)
+
+
+@pytest.mark.parametrize("kwargs, error, name", [
+    ({"scotil_exact_pool": "no"}, TypeError, "scotil_exact_pool"),
+    ({"scotil_exact_pool": 1}, TypeError, "scotil_exact_pool"),
+    ({"episodes": 5}, ValueError, "final_window"),
+    ({"episodes": 8, "final_window": 5}, ValueError, "moving_window"),
+    ({"episodes": 0}, ValueError, "episodes"),
+    ({"episodes": True}, TypeError, "episodes"),
+    ({"n_directions": 2.0}, TypeError, "n_directions"),
+    ({"n_directions": 0}, ValueError, "n_directions"),
+    ({"scotil_atoms": 0}, ValueError, "scotil_atoms"),
+    ({"moving_window": 0}, ValueError, "moving_window"),
+    ({"final_window": 0}, ValueError, "final_window"),
+    ({"bootstrap_samples": 0}, ValueError, "bootstrap_samples"),
+    ({"reward_beta": -1.0}, ValueError, "reward_beta"),
+    ({"reward_beta": "1"}, TypeError, "reward_beta"),
+    ({"reward_alpha": 0.0}, ValueError, "reward_alpha"),
+    ({"reward_alpha": float("nan")}, TypeError, "reward_alpha"),
+    ({"constant_reward": float("inf")}, TypeError, "constant_reward"),
+    ({"constant_reward": True}, TypeError, "constant_reward"),
+    ({"reward_transform": "log"}, ValueError, "reward_transform"),
+    ({"smmotil_part": "all"}, ValueError, "smmotil_part"),
+    ({"pendulum_version": "v2"}, ValueError, "pendulum_version"),
+    ({"confidence": 1.0}, ValueError, "confidence"),
+    ({"confidence": 0.0}, ValueError, "confidence"),
+    ({"dqn": {"lr": 1e-3}}, TypeError, "dqn"),
+])
+def test_experiment_config_refuses_bad_fields_naming_them(kwargs, error, name):
+    with pytest.raises(error, match=rf"\b{name}\b"):
+        rp.ExperimentConfig(**kwargs)
+
+
+def test_experiment_config_accepts_its_edge_values():
+    c = rp.ExperimentConfig(episodes=1, final_window=1, moving_window=1, reward_beta=0.0,
+                            confidence=0.5, bootstrap_samples=1)
+    assert c.dqn_config(5).seed == 5 and c.dqn_config(5, lr=0.5).lr == 0.5
+    assert rp.ExperimentConfig(dqn=dq.DQNConfig(lr=0.5)).dqn_config(1).lr == 0.5
+
+
+@pytest.mark.parametrize("call, error, name", [
+    (lambda: rp.imitate("gail", "pendulum-length", 0, TINY, EXPERT_SETS["pendulum-length"]), ValueError, "method"),
+    (lambda: rp.imitate("scotil", "pendulum", 0, TINY, EXPERT_SETS["pendulum-length"]), ValueError, "setting"),
+    (lambda: rp.imitate("scotil", "pendulum-length", -1, TINY, EXPERT_SETS["pendulum-length"]), ValueError, "seed"),
+    (lambda: rp.imitate("scotil", "pendulum-length", 0, TINY, EXPERT_SETS["cartpole-length"]), ValueError, "expert_sets"),
+    (lambda: rp.control("gail", "Pendulum", 0, TINY), ValueError, "kind"),
+    (lambda: rp.control("random", "Acrobot", 0, TINY), ValueError, "env_name"),
+    (lambda: rp.control("random", "Pendulum", 0.5, TINY), TypeError, "seed"),
+])
+def test_the_run_functions_refuse_bad_arguments_naming_them(call, error, name):
+    with pytest.raises(error, match=rf"\b{name}\b"):
+        call()
+
+
+# ---------------------------------------------------------------------------------------
+# Results follow the code: an edit in a copy of the repository recomputes the run
+# ---------------------------------------------------------------------------------------
+def copy_repository(folder):
+    """The .py files and data/ of this repository in `folder` (a student's copy)."""
+    folder.mkdir()
+    for path in REPO.glob("*.py"):
+        shutil.copy(path, folder)
+    shutil.copytree(REPO / "data", folder / "data")
+    return folder
+
+
+@pytest.mark.slow
+def test_an_edited_function_in_a_copy_recomputes_the_run_and_says_which_file(tmp_path):
+    repo = copy_repository(tmp_path / "copy")
+    results = tmp_path / "results"
+    command = [sys.executable, str(repo / "reproduce.py"), "--settings", "pendulum-length",
+               "--methods", "smmotil", "--seeds", "1", "--episodes", "3", "--workers", "1",
+               "--results-dir", str(results)]
+    env = {**os.environ, "PYTHONPATH": str(repo), "MPLBACKEND": "Agg"}
+
+    def sweep_once():
+        done = subprocess.run(command, cwd=repo, env=env, capture_output=True, text=True,
+                              timeout=120)
+        assert done.returncode == 0, done.stderr
+        summary = json.loads((results / "summary.json").read_text())
+        return done.stdout, summary["settings"]["pendulum-length"]["methods"]["smmotil"]
+
+    out, first = sweep_once()
+    assert "1 runs: 0 already saved, 1 to compute" in out
+    out, same = sweep_once()
+    assert "1 runs: 1 already saved, 0 to compute" in out and same == first
+    with open(repo / "smmotil.py", "a") as f:  # the student's edit: every reward is 0
+        f.write("\n\ndef cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, "
+                "transform='exp'):\n    return np.zeros(len(costs))\n")
+    out, edited = sweep_once()
+    assert "recomputing pendulum-length__smmotil__seed000: smmotil.py changed" in out
+    assert "1 runs: 0 already saved, 1 to compute" in out
+    assert first["mean_imitation_reward_per_step"] > 0
+    assert edited["mean_imitation_reward_per_step"] == 0.0
+    assert len(list(results.glob("pendulum-length__smmotil__seed000__*.npz"))) == 2
+
+
+# ---------------------------------------------------------------------------------------
+# Scaling the sweep out: a Dask cluster's executor gives the local pool's results
+# ---------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_local_pools_results_bit_for_bit(tmp_path, pendulum_sets, plots):
+    distributed = pytest.importorskip("distributed", reason="Dask's distributed runs the cluster")
+    local = sweep_of(tmp_path / "local", None, pendulum_sets)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            remote = sweep_of(tmp_path / "dask", client.get_executor(), pendulum_sets)
+    assert remote["computed_runs"] == 6
+    assert remote["settings"] == local["settings"]
+    for path in sorted((tmp_path / "local").glob("*__seed*.npz")):
+        with np.load(path) as a, np.load(tmp_path / "dask" / path.name) as b:
+            for k in a.files:
+                if k != "seconds":
+                    assert np.array_equal(a[k], b[k]), (path.name, k)
