@@ -158,7 +158,6 @@ def test_a_missing_demonstration_file_is_file_not_found(tmp_path):
 TINY_EXPERTS = experts.ExpertConfig(episodes=2, seeds=(0,), eval_episodes=1)
 
 
-@pytest.mark.slow
 def test_train_expert_records_a_greedy_demonstration_with_its_metadata():
     states, meta = experts.train_expert("CartPole", {"length": 0.5, "masscart": 1.0}, TINY_EXPERTS)
     assert states.ndim == 2 and states.shape[1] == 4 and len(states) == meta["demo_length"]
@@ -168,7 +167,6 @@ def test_train_expert_records_a_greedy_demonstration_with_its_metadata():
     assert np.array_equal(states, again) and meta2["demo_return"] == meta["demo_return"]
 
 
-@pytest.mark.slow
 def test_ensure_experts_trains_saves_loads_and_regenerates(tmp_path, monkeypatch):
     calls = []
     real = experts.train_expert

@@ -1,0 +1,373 @@
+"""Tests of cli.py and `python reproduce.py`: options and where each job writes, every check
+before any work, damaged data named with its remedy, short runs, the worker cap, and real
+signals in every phase (import, runs, closing) on real processes, each bounded in time."""
+
+import fcntl
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cli
+import experts
+import figures
+import reproduce as rp
+import sweep
+
+REPO = Path(__file__).resolve().parent
+TINY_JOB = ["--settings", "pendulum-length", "--methods", "random", "--seeds", "1",
+            "--episodes", "3", "--workers", "1"]
+
+
+@pytest.fixture
+def plots(monkeypatch):
+    """Figures are test_figures.py's: here they are recorded, not drawn."""
+    calls = []
+    monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: calls.append(folder))
+    return calls
+
+
+@pytest.fixture
+def no_experts(monkeypatch):
+    """Fail the test if any expert is loaded or trained."""
+    monkeypatch.setattr(rp, "ensure_experts", lambda *a, **k: pytest.fail("experts before checks"))
+    monkeypatch.setattr(experts, "train_expert", lambda *a, **k: pytest.fail("expert trained"))
+
+
+def usage_error(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        rp.main(argv)
+    assert info.value.code == 2
+    return capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------
+# Options and where each job writes
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("argv, name", [
+    (["--seeds", "0"], "--seeds"),
+    (["--episodes", "0"], "--episodes"),
+    (["--workers", "0"], "--workers"),
+    (["--final-window", "0"], "--final-window"),
+    (["--episodes", "20", "--final-window", "21"], "final_window"),
+    (["--seeds", "x"], "--seeds"),
+    (["--settings", "pendulum"], "--settings"),
+    (["--methods", "gail"], "--methods"),
+    (["--quick", "--sensitivity"], "--sensitivity"),
+])
+def test_bad_option_values_are_usage_errors_naming_the_option(argv, name, capsys, no_experts, tmp_path):
+    methods = [] if "--methods" in argv else ["--methods", "random"]
+    err = usage_error(argv + methods + ["--results-dir", str(tmp_path)], capsys)
+    assert name in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv", [["--seed", "3"], ["--setting", "pendulum-length"], ["--quic"]])
+def test_the_command_line_takes_no_abbreviated_options(argv, capsys):
+    assert "unrecognized arguments" in usage_error(argv, capsys)
+
+
+def test_only_the_full_default_jobs_write_the_committed_figures():
+    everything = (list(rp.SETTINGS), list(rp.RUN_KINDS))
+    assert cli.paths("figure3", 10, 300, *everything) == (rp.RESULTS_DIR / "full", rp.FIGURES_DIR)
+    assert cli.paths("targets", 10, 300, *everything) == (rp.RESULTS_DIR / "full", rp.FIGURES_DIR)
+    assert cli.paths("quick", 3, 100, *everything) == (rp.RESULTS_DIR / "quick",) * 2
+    import studies
+    assert cli.paths("sensitivity", 6, 300, list(rp.SETTINGS), list(studies.SENSITIVITY)) == (
+        rp.RESULTS_DIR / "full", rp.FIGURES_DIR)
+    assert cli.paths("sensitivity", 2, 300, list(rp.SETTINGS),
+                     list(studies.SENSITIVITY))[1] != rp.FIGURES_DIR
+    assert cli.paths("animations", 1, 300, list(studies.ANIMATED), ["scotil"])[1] == rp.FIGURES_DIR
+    small = cli.paths("figure3", 1, 30, ["pendulum-length"], ["random"])
+    assert small[0] == small[1] and small[0].parent == rp.RESULTS_DIR
+    assert small[0].name.startswith("custom-")
+    assert small == cli.paths("figure3", 1, 30, ["pendulum-length"], ["random"])  # resumable
+    assert small != cli.paths("figure3", 2, 30, ["pendulum-length"], ["random"])
+    assert small == cli.paths("targets", 1, 30, ["pendulum-length"], ["random"])  # Figure 3's runs
+    assert cli.paths("figure3", 9, 300, *everything)[1] != rp.FIGURES_DIR
+    assert cli.paths("figure3", 1, 30, ["pendulum-length"], ["random"],
+                     figures_dir="f")[1] == Path("f")
+    assert cli.paths("figure3", 10, 300, *everything, results_dir="r") == (Path("r"), rp.FIGURES_DIR)
+
+
+def test_a_small_run_leaves_the_committed_figures_alone(tmp_path, monkeypatch, capsys, plots):
+    monkeypatch.setattr(rp, "RESULTS_DIR", tmp_path / "results")
+    monkeypatch.setattr(rp, "FIGURES_DIR", tmp_path / "figures")
+    assert rp.main(TINY_JOB) == 0
+    assert not (tmp_path / "figures").exists()
+    (custom,) = (tmp_path / "results").iterdir()
+    assert (custom / "summary.json").exists() and plots == [custom]
+    out = capsys.readouterr().out
+    assert str(custom / "summary.json") in out
+    assert "pendulum-length   random" in out
+
+
+def test_a_short_run_works_and_its_windows_follow_the_episode_count(tmp_path, plots, capsys):
+    argv = TINY_JOB[:-4] + ["--episodes", "20", "--workers", "1", "--results-dir", str(tmp_path)]
+    assert rp.main(argv) == 0
+    config = json.loads((tmp_path / "summary.json").read_text())["config"]
+    assert (config["episodes"], config["final_window"], config["moving_window"]) == (20, 20, 10)
+    assert rp.main(TINY_JOB[:-4] + ["--episodes", "5", "--workers", "1", "--final-window", "2",
+                                    "--results-dir", str(tmp_path)]) == 0
+    config = json.loads((tmp_path / "summary.json").read_text())["config"]
+    assert (config["episodes"], config["final_window"], config["moving_window"]) == (5, 2, 5)
+
+
+def test_more_workers_than_runs_start_one_process_per_run(tmp_path, monkeypatch, plots):
+    made = []
+    real = sweep.pool
+    monkeypatch.setattr(sweep, "pool", lambda workers=None: made.append(real(workers)) or made[-1])
+    argv = ["--settings", "pendulum-length", "--methods", "random", "--seeds", "2",
+            "--episodes", "3", "--workers", "1000", "--results-dir", str(tmp_path)]
+    assert rp.main(argv) == 0
+    assert [p._max_workers for p in made] == [2]
+
+
+# ---------------------------------------------------------------------------------------
+# Every check before any work
+# ---------------------------------------------------------------------------------------
+def test_a_results_dir_that_is_a_file_fails_before_any_expert_is_trained(tmp_path, capsys, no_experts):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    err = usage_error(["--regenerate-experts", "--settings", "pendulum-length",
+                       "--results-dir", str(blocker)], capsys)
+    assert "--results-dir" in err and str(blocker) in err
+
+
+def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, capsys, no_experts):
+    fd = os.open(tmp_path / ".sweep.lock", os.O_RDWR | os.O_CREAT)
+    try:
+        os.write(fd, b"4242")
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another sweep holds it
+        code = rp.main(["--regenerate-experts", "--settings", "pendulum-length",
+                        "--results-dir", str(tmp_path)])
+    finally:
+        os.close(fd)
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "process 4242" in err and str(tmp_path) in err
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "nan"])
+def test_a_damaged_demonstration_file_is_a_usage_error_naming_it_and_the_remedy(
+        tmp_path, monkeypatch, capsys, damage):
+    data = tmp_path / "data"
+    shutil.copytree(REPO / "data", data)
+    monkeypatch.setattr(experts, "expert_file",
+                        lambda setting, data_dir=None: data / f"experts_{setting}.npz")
+    monkeypatch.setattr(experts, "train_expert", lambda *a, **k: pytest.fail("expert trained"))
+    path = data / "experts_pendulum-length.npz"
+    if damage == "truncated":
+        path.write_bytes(path.read_bytes()[:300])
+    elif damage == "empty":
+        path.write_bytes(b"")
+    else:
+        with np.load(path) as f:
+            arrays = {k: np.array(f[k]) for k in f.files}
+        arrays["states_3"][5, 1] = np.nan
+        np.savez(path, **arrays)
+    err = usage_error(["--settings", "pendulum-length", "--methods", "scotil", "--seeds", "1",
+                       "--episodes", "3", "--results-dir", str(tmp_path / "r")], capsys)
+    assert str(path) in err and "--regenerate-experts" in err and "Traceback" not in err
+    if damage == "nan":
+        assert "not finite" in err
+    assert not list((tmp_path / "r").glob("*.npz"))
+
+
+# ---------------------------------------------------------------------------------------
+# Real processes: a copy of the repository, so that edits elsewhere change nothing here
+# ---------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def copy(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("repo")
+    for path in REPO.glob("*.py"):
+        shutil.copy(path, folder)
+    shutil.copytree(REPO / "data", folder / "data")
+    return folder
+
+
+def command(copy, results, *options):
+    return [sys.executable, "-u", str(copy / "reproduce.py"), *options, "--results-dir", str(results)]
+
+
+def env_of(copy):
+    return {**os.environ, "PYTHONPATH": str(copy), "MPLBACKEND": "Agg"}
+
+
+@pytest.mark.slow
+def test_a_damaged_demonstration_file_gives_one_message_and_no_traceback(copy, tmp_path):
+    damaged = tmp_path / "repo"
+    shutil.copytree(copy, damaged)
+    path = damaged / "data" / "experts_cartpole-mass.npz"
+    path.write_bytes(path.read_bytes()[:100])
+    done = subprocess.run(command(damaged, tmp_path / "r", "--settings", "cartpole-mass",
+                                  "--methods", "smmotil", "--seeds", "1", "--episodes", "3"),
+                          env=env_of(damaged), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert str(path) in done.stderr and "--regenerate-experts" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def group_members(pgid):
+    """PIDs of live (non-zombie) processes in process group `pgid` (Linux /proc)."""
+    members = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[2]) == pgid:
+            members.append(int(pid))
+    return members
+
+
+def wait_group_empty(pgid, seconds):
+    deadline = time.monotonic() + seconds
+    while group_members(pgid):
+        if time.monotonic() > deadline:
+            os.killpg(pgid, signal.SIGKILL)
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def start(cmd, env, until):
+    """Start `cmd` in its own session and read stdout until a line containing `until`."""
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    while until not in line:
+        assert line, proc.stderr.read()
+        line = proc.stdout.readline()
+    return proc
+
+
+def stopped(proc, seconds=20):
+    """(return code, stderr) of a signalled process, killed if it outlives `seconds`."""
+    try:
+        _, err = proc.communicate(timeout=seconds)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    return proc.returncode, err
+
+
+def assert_one_line(code, err, signum):
+    assert "Traceback" not in err, err
+    assert code == 128 + signum, (code, err)
+    assert err.count("\n") == 1 and err.startswith(f"interrupted ({signal.Signals(signum).name})"), err
+
+
+LINUX = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
+                           reason="the signal tests read processes from Linux's /proc")
+CLOSING_JOB = ["--settings", "pendulum-length", "--methods", "random", "true_reward", "--seeds",
+               "2", "--episodes", "30", "--workers", "2"]
+
+
+@pytest.fixture(scope="module")
+def saved_sweep(copy, tmp_path_factory):
+    """A finished tiny sweep: rerunning it spends all its time in the closing phase."""
+    results = tmp_path_factory.mktemp("closing")
+    done = subprocess.run(command(copy, results, *CLOSING_JOB), env=env_of(copy),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    summary = (results / "summary.json").read_bytes()
+    return results, summary
+
+
+@LINUX
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.0, 0.15, 0.3])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_in_the_closing_phase_exits_with_one_line(copy, saved_sweep, signum, delay):
+    results, summary = saved_sweep
+    proc = start(command(copy, results, *CLOSING_JOB), env_of(copy), "already saved, 0 to compute")
+    time.sleep(delay)  # the summary, summary.json, matplotlib's import, the figures
+    proc.send_signal(signum)
+    code, err = stopped(proc)
+    assert_one_line(code, err, signum)
+    assert "nothing was half-written" in err
+    assert not list(results.glob("*.tmp"))
+    json.loads((results / "summary.json").read_text())  # whole, old or new
+
+
+def _numpy_loaded(pid):
+    try:
+        return "_multiarray_umath" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
+@LINUX
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_command_imports_exits_with_one_line(copy, tmp_path, signum):
+    proc = subprocess.Popen(command(copy, tmp_path, *TINY_JOB), env=env_of(copy),
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 20
+    while not _numpy_loaded(proc.pid):  # reproduce.py is importing its modules
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.002)
+    proc.send_signal(signum)
+    code, err = stopped(proc)
+    assert_one_line(code, err, signum)
+
+
+def start_sweep(copy, results):
+    """A real CLI sweep (2 workers, runs of ~10 s each) in its own session, once it computes."""
+    proc = start(command(copy, results, "--settings", "pendulum-length", "--methods", "scotil",
+                         "smmotil", "--seeds", "2", "--episodes", "300", "--workers", "2"),
+                 env_of(copy), "to compute")
+    deadline = time.monotonic() + 20
+    while len(group_members(proc.pid)) < 3:  # the parent and its two workers
+        assert time.monotonic() < deadline, "the workers did not start"
+        time.sleep(0.05)
+    return proc
+
+
+@LINUX
+@pytest.mark.slow
+@pytest.mark.parametrize("signum, to_group, twice", [
+    (signal.SIGINT, True, False),    # Ctrl-C in a terminal: the whole foreground group
+    (signal.SIGINT, True, True),     # Ctrl-C twice
+    (signal.SIGTERM, False, False),  # kill PID: the parent only
+    (signal.SIGTERM, True, False),   # kill -- -PGID: the whole group
+    (signal.SIGTERM, True, True),
+])
+def test_a_signal_mid_run_stops_the_sweep_with_one_line_and_no_worker_left(
+        copy, tmp_path, signum, to_group, twice):
+    proc = start_sweep(copy, tmp_path)
+    begin = time.monotonic()
+    send = (lambda: os.killpg(proc.pid, signum)) if to_group else (lambda: proc.send_signal(signum))
+    send()
+    if twice:
+        time.sleep(0.05)
+        send()
+    code, err = stopped(proc, 15)
+    assert time.monotonic() - begin < 15
+    assert "Traceback" not in err, err
+    if twice:  # a second signal ends the process at once with the same code, or one line
+        assert code == 128 + signum, (code, err)
+        assert err.count("\n") <= 1
+    else:
+        assert_one_line(code, err, signum)
+        assert f"0 of 4 runs are saved in {tmp_path}; run the same command again to resume" in err
+    assert wait_group_empty(proc.pid, 5), "a worker outlived the stopped sweep"
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+@LINUX
+@pytest.mark.slow
+def test_workers_end_within_seconds_when_the_parent_is_killed(copy, tmp_path):
+    proc = start_sweep(copy, tmp_path)
+    proc.kill()  # SIGKILL: no handler runs in the parent
+    proc.wait(timeout=5)
+    assert wait_group_empty(proc.pid, 5), "a worker outlived its killed parent by > 5 s"
