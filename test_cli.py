@@ -219,10 +219,10 @@ def group_members(pgid):
     members = []
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            fields = Path(f"/proc/{pid}/stat").read_bytes().rsplit(b")", 1)[1].split()
         except OSError:
             continue
-        if fields[0] != "Z" and int(fields[2]) == pgid:
+        if fields[0] != b"Z" and int(fields[2]) == pgid:
             members.append(int(pid))
     return members
 
@@ -267,7 +267,7 @@ def assert_one_line(code, err, signum):
 
 LINUX = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
                            reason="the signal tests read processes from Linux's /proc")
-CLOSING_JOB = ["--settings", "pendulum-length", "--methods", "random", "true_reward", "--seeds",
+CLOSING_JOB = ["--settings", "pendulum-length", "--methods", "random", "--seeds",
                "2", "--episodes", "30", "--workers", "2"]
 
 
@@ -354,8 +354,9 @@ def test_a_signal_mid_run_stops_the_sweep_with_one_line_and_no_worker_left(
     code, err = stopped(proc, 15)
     assert time.monotonic() - begin < 15
     assert "Traceback" not in err, err
-    if twice:  # a second signal ends the process at once with the same code, or one line
-        assert code == 128 + signum, (code, err)
+    if twice:  # the second signal ends it at once: 128 + signum, or by the signal itself
+        # when it lands in the interpreter's exit (a shell shows 128 + signum for both)
+        assert code in (128 + signum, -signum), (code, err)
         assert err.count("\n") <= 1
     else:
         assert_one_line(code, err, signum)
