@@ -25,9 +25,20 @@ Imitation Learning via Optimal Transport, arXiv:2307.10810 (the others as in the
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
 import sys
 import time
 from pathlib import Path
+
+if __name__ == "__main__":  # a stop while the modules below load: one line, no traceback
+    def _stop_while_starting(signum, frame):
+        os.write(2, f"interrupted ({signal.Signals(signum).name}) while starting; nothing "
+                    f"was written\n".encode())
+        os._exit(128 + signum)
+
+    for _signal in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_signal, _stop_while_starting)
 
 import numpy as np
 
