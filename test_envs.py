@@ -382,6 +382,26 @@ def test_register_gymnasium_twice_keeps_one_registration():
     assert gym.spec("smmotil/CartPole-v1").entry_point is entry
 
 
+def test_register_gymnasium_registers_the_ids_with_gymnasiums_limits_and_spaces():
+    gym = _env_gymnasium()
+    for env_id in _ENV_IDS:
+        del gym.registry[env_id]      # registered again below, from scratch
+    envs.register_gymnasium()
+    specs = [gym.spec(env_id) for env_id in _ENV_IDS]
+    assert [spec.max_episode_steps for spec in specs] == [500, 200, 200]
+    assert [spec.reward_threshold for spec in specs] == [475.0, None, None]
+    assert [spec.kwargs for spec in specs] == [
+        {"max_steps": None}, {"version": "v0", "max_steps": None},
+        {"version": "v1", "max_steps": None}]
+    for env_id, cls in zip(_ENV_IDS, (CartPole, Pendulum, Pendulum)):
+        env = gym.make(env_id).unwrapped
+        assert (type(env).__name__, type(env).__doc__) == (cls.__name__, cls.__doc__)
+        ours = cls()
+        assert env.action_space == gym.spaces.Discrete(ours.n_actions)
+        assert env.observation_space == gym.spaces.Box(
+            ours.observation_space.low, ours.observation_space.high, dtype=np.float64)
+
+
 def test_import_envs_never_imports_gymnasium():
     code = "import envs, sys; assert 'gymnasium' not in sys.modules; print(envs.make('CartPole'))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -478,6 +498,18 @@ def test_render_draws_the_state_in_gymnasium_conventions():
     long_pole = _env_frame("CartPole", (0.0,) * 4, length=1.2)
     short = _env_frame("CartPole", (0.0,) * 4, length=0.3)
     assert _env_blue_pixels(long_pole) > 2 * _env_blue_pixels(short)
+
+
+def test_render_places_the_cart_at_x_and_the_rod_tip_at_length():
+    # CartPole: the view spans ±1.2 x 2.4 m across the 600-pixel width; the cart is black
+    frame = _env_frame("CartPole", (1.0, 0.0, 0.0, 0.0))
+    black = np.nonzero(np.all(frame < 50, axis=2))[1] / frame.shape[1]
+    assert abs(black.mean() - (1.0 + 2.88) / 5.76) < 0.01
+    assert abs((black.max() - black.min()) - 0.4 / 5.76) < 0.01     # the cart is 0.4 m wide
+    # Pendulum: the view spans ±1.2 l; the rod tip (θ = π/2, left) is l from the pivot
+    rod = np.nonzero((lambda f: (f[:, :, 2] > 150) & (f[:, :, 0] < 100))(
+        _env_frame("Pendulum", (math.pi / 2, 0.0), length=0.5)))[1] / 500
+    assert abs(rod.min() - (0.5 - 1 / 2.4)) < 0.02 and abs(rod.max() - 0.5) < 0.02
 
 
 def test_render_follows_steps_and_close_can_be_repeated():
