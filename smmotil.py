@@ -12,9 +12,9 @@ Paper map, in file order (equation -> function)
     Sec. 3.3  cost -> reward, states, reward_fn    cost_to_reward, Standardizer, imitation_reward_fn
 Notation: θ (K, d) unit directions (K slices, paper 50); agent states s_1..s_n; expert p has
 T_p states (paper T = 200, P = 5), each of mass 1/T_p; λ_0..λ_P on the simplex weigh the P + 1
-measures, agent first (λ_a = λ_0). Needs numpy only: the file can be copied alone. Test with
-``python -m pytest -q --doctest-modules test_smmotil.py smmotil.py envs.py dqn_numpy.py
-reproduce.py benchmarks.py``.
+measures, agent first (λ_a = λ_0). Inputs of any real dtype are computed in float64; a list of
+trajectories may be one (P, T, d) array; ``rng`` takes what ``np.random.default_rng`` takes.
+Numpy only: copy it with test_smmotil.py; ``python -m pytest --doctest-modules test_smmotil.py smmotil.py``.
 References (numbered as in the README)
     [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in Imitation
         Learning via Optimal Transport. arXiv:2307.10810.
@@ -29,6 +29,7 @@ References (numbered as in the README)
 import dataclasses
 import functools
 import numbers
+import warnings
 
 import numpy as np
 
@@ -37,37 +38,33 @@ REWARD_ALPHA = 1.0
 REWARD_BETA = 1.0
 """β of r = α·exp(−β·n·c); n·c is a squared projected gap in standardised units."""
 STD_FLOOR = 1e-6
-"""Smallest std Standardizer divides by (a coordinate constant over all experts)."""
+"""Smallest std Standardizer divides by; a coordinate at the floor is constant over all experts."""
 MAX_ABS = 1e150
 """Largest accepted |value| (states: max |entry|·√d), so squared projected gaps stay finite."""
-_TOL = 1e-9
-"""Accepted rounding in ||θ_k|| = 1 and in weights summing to 1."""
 _CHUNK = 2**20
 """Values per chunk of directions (directions × measures × atoms): bounds the memory used."""
-_BLOCK = 2**16
-"""Values per block of segments (directions × measures × segments): sized to stay in cache."""
 
 
 # ---- Eq. (1), (2), (5): sliced W2 and the SCOTIL cost -----------------------------------
 def sample_directions(K, d, rng):
     r"""K directions i.i.d. uniform on :math:`S^{d-1}`, as (K, d) unit rows: the nodes of Eq. (1), (4).
 
-    :math:`\theta_k = g_k / \lVert g_k\rVert`, :math:`g_k \sim \mathcal N(0, I_d)`: the
-    Gaussian is rotation invariant, so :math:`\theta_k` is uniform [4, 5]. Fresh directions
-    per call give an unbiased Monte Carlo estimate; fixed ones a biased, lower-variance one.
+    :math:`\theta_k = g_k / \lVert g_k\rVert`, :math:`g_k \sim \mathcal N(0, I_d)` (rotation invariant,
+    so :math:`\theta_k` is uniform [4, 5]). Fresh directions per call: an unbiased estimate.
 
     Parameters
     ----------
     K, d : int, number of slices (paper: 50) and state dimension, both >= 1.
-    rng : numpy.random.Generator
+    rng : what ``np.random.default_rng`` takes; a Generator advances, a seed repeats its draws.
     Examples
     --------
     >>> theta = sample_directions(20000, 3, np.random.default_rng(0))
     >>> print(bool(np.allclose(theta.T @ theta / 20000, np.eye(3) / 3, atol=0.01)))  # E θθᵀ = I/d
     True
     """
-    _int(K, "K"), _int(d, "d"), _bool(rng, "rng", *_GENERATOR)
-    g = rng.standard_normal((K, d))
+    K = _check_int("K", K, 1)
+    d = _check_int("d", d, 1)
+    g = _generator(rng).standard_normal((K, d))  # (K, d)
     return g / np.linalg.norm(g, axis=1, keepdims=True)
 
 
@@ -78,9 +75,8 @@ def w2_1d_costs(x, y, x_weights=None, y_weights=None):
     cumulative weights :math:`A_i, B_j` of the sorted atoms, the monotone (north-west-corner)
     plan :math:`\pi_{(i)(j)} = \max(0, \min(A_i, B_j) - \max(A_{i-1}, B_{j-1}))` is optimal
     (in 1D sorting is optimal for every convex cost of x − y), and atom :math:`x_i` gets
-    :math:`c_i = \sum_j \pi_{ij} (x_i - y_j)^2`, so :math:`\sum_i c_i = W_2^2(\mu, \nu)`.
-    Paper Eq. (2), :math:`W_2^2 = \frac1T\sum_t (\tilde x_t - \tilde y_t)^2`, holds for equal sizes
-    and uniform weights only; the plan extends it to agent episodes shorter than the experts'.
+    :math:`c_i = \sum_j \pi_{ij} (x_i - y_j)^2`, so :math:`\sum_i c_i = W_2^2(\mu, \nu)`. Paper
+    Eq. (2), :math:`\frac1T\sum_t (\tilde x_t - \tilde y_t)^2`, is the equal-size uniform case.
 
     Parameters
     ----------
@@ -101,14 +97,13 @@ def w2_1d_costs(x, y, x_weights=None, y_weights=None):
     x, y, a, b = _check_w2_1d(x, y, x_weights, y_weights)
     X, Y = np.atleast_2d(x), np.atleast_2d(y)  # (K, n), (K, m)
     ox, oy = np.argsort(X, axis=1), np.argsort(Y, axis=1)  # rank -> atom
-    S = np.concatenate([np.take_along_axis(X, ox, 1), np.take_along_axis(Y, oy, 1)], axis=1)
     if a is None:  # uniform weights: one coupling for all rows, from the sizes alone
-        masses, cols = _uniform_segments((X.shape[1], Y.shape[1]))  # (L,), (L, 2)
+        masses, (i, j) = _uniform_segments((X.shape[1], Y.shape[1]))  # (1, L) each
     else:  # one coupling per row, from the cumulative weights of the sorted atoms
-        masses, cols = _segments([np.cumsum(a[ox], axis=1), np.cumsum(b[oy], axis=1)])  # (K, L, 2)
-    rows = np.arange(len(S))[:, None]
-    G = S[rows[..., None], cols]  # (K, L, 2): the coupled pair (x_(i), y_(j)) of segment l
-    costs = _to_atoms(masses * (G[..., 0] - G[..., 1]) ** 2, ox[rows, cols[..., 0]], X.shape[1])
+        masses, (i, j) = _segments([np.cumsum(a[ox], axis=1), np.cumsum(b[oy], axis=1)])  # (K, L) each
+    atom = np.take_along_axis(ox, i, 1)  # (K, L): segment l moves mass from x's atom of rank i_l
+    y_l = np.take_along_axis(np.take_along_axis(Y, oy, 1), j, 1)  # (K, L): to y's value of rank j_l
+    costs = _to_atoms(masses * (np.take_along_axis(X, atom, 1) - y_l) ** 2, atom, X.shape[1])
     return costs.reshape(np.shape(x))
 
 
@@ -116,29 +111,28 @@ def _segments(cums):
     """Comonotone coupling of M sorted 1D measures from their cumulative weights, each (R, n_p).
 
     The merged breakpoints q cut (0, 1] into segments (q_{l-1}, q_l] of mass q_l − q_{l−1};
-    segment l couples, in each measure p, its first sorted atom with cumulative weight >= q_l.
-    Returns masses (R, L) and cols (R, L, M), that atom's column in the sorted measures side
-    by side (.., n_0 + ... + n_P); R = 1 is one coupling for every row.
+    segment l couples, in each measure p, its atom at quantile level q_l: the first sorted atom
+    with cumulative weight >= q_l (POT's ``quantile_function``). Returns masses (R, L) and, per
+    measure, those atoms' ranks (R, L).
     """
-    sizes = [c.shape[1] for c in cums]
-    R = max(len(c) for c in cums)
-    q = np.concatenate([np.broadcast_to(c, (R, n)) for c, n in zip(cums, sizes)], axis=1)  # (R, N)
-    order = np.argsort(q, axis=1)  # ties in any order: the first of a tie carries the mass
-    masses = np.diff(np.take_along_axis(q, order, axis=1), axis=1, prepend=0.0)  # (R, N)
-    owner = np.repeat(np.arange(len(cums)), sizes)[order]  # measure of breakpoint q_l
-    # rank = breakpoints of p strictly before l; min(): a rounding tail goes to the last atom
-    cols = np.stack([np.minimum(np.cumsum(owner == p, axis=1) - (owner == p), n - 1) + start
-                     for p, (n, start) in enumerate(zip(sizes, np.cumsum([0, *sizes[:-1]])))], axis=-1)
+    R = len(cums[0])
+    q = np.sort(np.concatenate(cums, axis=1), axis=1)  # (R, N) merged breakpoints
+    masses = np.diff(q, axis=1, prepend=0.0)  # (R, N)
     keep = np.any(masses > 0, axis=0)  # tied breakpoints leave empty segments
-    return masses[:, keep], cols[:, keep]
+    ranks = []
+    for c in cums:
+        rank = np.array([np.searchsorted(c[r], q[r, keep]) for r in range(R)])  # (R, L)
+        ranks.append(np.minimum(rank, c.shape[1] - 1))  # min: a rounding tail goes to the last atom
+    return masses[:, keep], ranks
 
 
-@functools.lru_cache(maxsize=16)  # speed: uniform couplings depend on sizes only; reused by every chunk
+@functools.lru_cache(maxsize=16)  # speed: depends on sizes only; reused by every chunk of directions
 def _uniform_segments(sizes):
-    """_segments of uniform measures, (L,), (L, M); breakpoints i/n_p are exact: equal ones merge."""
-    masses, cols = (arr[0] for arr in _segments([(np.arange(1, n + 1) / n)[None] for n in sizes]))
-    masses.setflags(write=False), cols.setflags(write=False)
-    return masses, cols
+    """_segments of uniform measures, (1, L) and M (1, L); breakpoints i/n_p are exact: equal ones merge."""
+    masses, ranks = _segments([(np.arange(1, n + 1) / n)[None] for n in sizes])
+    for arr in [masses, *ranks]:  # cached: the same arrays for every caller
+        arr.setflags(write=False)
+    return masses, ranks
 
 
 def _to_atoms(seg, atoms, n):
@@ -160,11 +154,9 @@ def _sliced_mean(one_d, theta, clouds):
 def sliced_w2_squared(agent, expert, theta):
     r"""Monte Carlo squared sliced 2-Wasserstein distance :math:`\widehat{SW}_2^2` (a float, no root).
 
-    :math:`\widehat{SW}_2^2(\mu, \nu) = \frac1K \sum_k W_2^2(\theta_k\#\mu, \theta_k\#\nu)`:
-    paper Eq. (1) with the sphere integral replaced by the K given directions, each
-    :math:`W_2^2` the sum of :func:`w2_1d_costs` of the projections :math:`\langle s,
-    \theta_k\rangle`. POT's ``ot.sliced_wasserstein_distance(X, Y, projections=theta.T, p=2)``
-    is its square root [6].
+    :math:`\widehat{SW}_2^2(\mu, \nu) = \frac1K \sum_k W_2^2(\theta_k\#\mu, \theta_k\#\nu)`: paper Eq. (1)
+    over the K given directions, each :math:`W_2^2` the sum of :func:`w2_1d_costs` of the projections.
+    POT's ``ot.sliced_wasserstein_distance(X, Y, projections=theta.T, p=2)`` is its square root [6].
 
     Parameters
     ----------
@@ -191,8 +183,7 @@ def sliced_w2_costs(agent, expert, theta):
 
     Paper Eq. (5), corrected: the gap is squared (the paper's :math:`|\cdot|` sums to SW1, not
     SW2²); each term carries the atom mass 1/n (without it the sum is n·SW2²); the matched
-    expert index depends on the direction, :math:`\eta_{k,t}`, not :math:`\eta_{p,t}`. For
-    m ≠ n an agent atom shares its mass among expert atoms (the plan of :func:`w2_1d_costs`).
+    expert index depends on the direction, :math:`\eta_{k,t}`, not :math:`\eta_{p,t}`.
 
     Parameters
     ----------
@@ -216,16 +207,15 @@ def sliced_w2_costs(agent, expert, theta):
 def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False):
     r"""SCOTIL's expert measure (paper Sec. 3.1): pool the P trajectories, draw ``n_atoms`` rows.
 
-    The P trajectories (lengths :math:`T_p`, may differ) form one pool of :math:`\sum_p T_p`
-    atoms; ``n_atoms`` rows drawn uniformly (without replacement by default) are one averaged
-    demonstration. The subsample adds variance and an upward bias compared with matching the
-    whole pool, which :func:`sliced_w2_costs` accepts too (the exact-pool ablation).
+    The P trajectories (lengths :math:`T_p`) form one pool of :math:`\sum_p T_p` atoms; rows drawn
+    uniformly (without replacement by default) are one averaged demonstration. The subsample adds
+    variance and an upward bias over matching the whole pool (the exact-pool ablation).
 
     Parameters
     ----------
     demonstrations : list of array_like, each of shape (T_p, d).
     n_atoms : int, atoms to draw (paper: T = 200); at most the pool size unless ``replace``.
-    rng, replace : numpy.random.Generator; bool, default False.
+    rng, replace : seed or Generator (as ``np.random.default_rng``); bool, default False.
     Returns
     -------
     ndarray, shape (n_atoms, d), pooled states in the order drawn.
@@ -237,10 +227,12 @@ def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False):
     True
     """
     pool = np.concatenate(_clouds(demonstrations, "demonstrations"))  # (Σ_p T_p, d)
-    _int(n_atoms, "n_atoms"), _bool(rng, "rng", *_GENERATOR), _bool(replace, "replace")
+    n_atoms = _check_int("n_atoms", n_atoms, 1)
+    rng = _generator(rng)
+    replace = _check_bool("replace", replace)
     if not replace and n_atoms > len(pool):
         raise ValueError(f"n_atoms must be <= the pooled number of states {len(pool)} when "
-                         f"replace=False, got {n_atoms}")
+                         f"replace=False, got {n_atoms}: draw fewer, or pass replace=True")
     return pool[rng.choice(len(pool), size=n_atoms, replace=replace)]
 
 
@@ -253,11 +245,10 @@ def barycentric_cost(points, weights):
     optimal [2]. The integrand of paper Eq. (3), corrected: the weights :math:`\lambda_j` belong
     to the measures (:math:`\lambda_t` is a typo); every measure adds its term, not only :math:`x^{(p)}`.
 
-    The agent factor κ. With the agent first (:math:`\lambda_a = \lambda_0 < 1`) and the
-    experts' barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p / (1-\lambda_a)`,
-    :math:`c = \kappa\,(x_0 - b)^2 + \sum_{p\ge1}\lambda_p (x_p - b)^2` with
-    :math:`\kappa = \lambda_a(1-\lambda_a)`; only the first term depends on the agent, and
-    κ (5/36 for P = 5, uniform λ) scales SMMOTIL's agent cost relative to SCOTIL's W2² units.
+    The agent factor κ. With the agent first (:math:`\lambda_a = \lambda_0 < 1`) and the experts'
+    barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p / (1-\lambda_a)`, :math:`c = \kappa\,(x_0 - b)^2 +
+    \sum_{p\ge1}\lambda_p (x_p - b)^2`, :math:`\kappa = \lambda_a(1-\lambda_a)` (5/36 for P = 5,
+    uniform λ): only the first term depends on the agent; κ scales it against SCOTIL's W2².
 
     Parameters
     ----------
@@ -274,25 +265,24 @@ def barycentric_cost(points, weights):
     True
     """
     x = _array(points, "points", "(..., M)", range(1, 65))  # numpy allows up to 64 axes
-    return _barycentric(x[..., None], _simplex(weights, x.shape[-1], "weights"))[..., 0]
+    return _barycentric([x[..., j] for j in range(x.shape[-1])], _simplex(weights, x.shape[-1], "weights"))
 
 
-def _barycentric(x, lam):
-    """barycentric_cost with the measures on axis −2 of x (..., M, B): long inner loops, fast."""
-    dev = x - (lam @ x)[..., None, :]  # x_j − x̄
-    return lam @ (dev * dev)
+def _barycentric(xs, lam):
+    """barycentric_cost of the tuples (xs[0], ..., xs[M-1]): M arrays of one shape, λ (M,)."""
+    mean = sum(w * x for w, x in zip(lam, xs))  # x̄ = Σ_i λ_i x_i
+    return sum(w * (x - mean) ** 2 for w, x in zip(lam, xs))  # Σ_j λ_j (x_j − x̄)²
 
 
 def mw2_1d_costs(measures, weights=None, part="tuple"):
     r"""Per-atom share of measure 0 in the 1D multi-marginal :math:`MW_2^2`, batched over rows.
 
-    Uniform 1D measures :math:`\mu_0..\mu_P` (any sizes :math:`n_p`) are coupled
-    comonotonically: the merged breakpoints :math:`i/n_p` cut (0, 1] into segments l of mass
-    :math:`w_l`, each coupling the atoms :math:`x_{p,l}` at that quantile level (equal sizes
-    T: rank l in every measure, mass 1/T). Atom i of measure 0 gets the cost of its segments,
-    ``part="tuple"``: :math:`c_i = \sum_{l \ni i} w_l\, c(x_{0,l}, \dots, x_{P,l})`
-    (:func:`barycentric_cost`), so :math:`\sum_i c_i = MW_2^2`; ``part="agent"``: the term
-    :math:`\sum_{l \ni i} w_l\, \kappa (x_{0,l} - b_l)^2` (κ, the agent factor).
+    Uniform 1D measures :math:`\mu_0..\mu_P` (any sizes :math:`n_p`) are coupled comonotonically:
+    the merged breakpoints :math:`i/n_p` cut (0, 1] into segments l of mass :math:`w_l`, each
+    coupling the atoms :math:`x_{p,l}` at that quantile level (equal sizes T: rank l, mass 1/T).
+    Atom i of measure 0 gets, ``part="tuple"``, :math:`c_i = \sum_{l \ni i} w_l\, c(x_{0,l}, \dots,
+    x_{P,l})` (:func:`barycentric_cost`), so :math:`\sum_i c_i = MW_2^2`; ``part="agent"``, the
+    agent's term :math:`\sum_{l \ni i} w_l\, \kappa (x_{0,l} - b_l)^2` (κ, the agent factor).
 
     Parameters
     ----------
@@ -313,29 +303,25 @@ def mw2_1d_costs(measures, weights=None, part="tuple"):
     """
     vals, lam = _check_measures(measures, weights, part)
     V = [np.atleast_2d(v) for v in vals]  # M arrays (K, n_p)
+    masses, ranks = _uniform_segments(tuple(v.shape[1] for v in V))  # (1, L), M (1, L): one for all rows
     order = np.argsort(V[0], axis=1)  # rank -> atom of measure 0
-    S = np.concatenate([np.take_along_axis(V[0], order, 1)] + [np.sort(v, axis=1) for v in V[1:]], 1)
-    masses, cols = _uniform_segments(tuple(v.shape[1] for v in V))  # (L,), (L, M)
-    c = np.empty((len(S), len(masses)))  # (K, L) cost of each segment
-    step = max(1, _BLOCK // S.shape[0] // len(V))
-    for l in range(0, len(masses), step):  # speed: blocks of segments that stay in cache
-        X = np.take(S, cols[l:l + step].T, axis=1)  # (K, M, B): tuple (x_0, ..., x_P) of segment l
-        if part == "tuple":
-            c[:, l:l + step] = _barycentric(X, lam)
-        else:
-            b = (lam[1:] / (1 - lam[0])) @ X[:, 1:]  # (K, B) experts' barycenter at the level
-            c[:, l:l + step] = lam[0] * (1 - lam[0]) * (X[:, 0] - b) ** 2
-    return _to_atoms(masses * c, order[:, cols[:, 0]], V[0].shape[1]).reshape(np.shape(vals[0]))
+    S = [np.take_along_axis(V[0], order, 1)] + [np.sort(v, axis=1) for v in V[1:]]  # M sorted (K, n_p)
+    X = [np.take(s, r[0], axis=1) for s, r in zip(S, ranks)]  # M (K, L): tuple (x_0..x_P) of segment l
+    if part == "tuple":
+        c = _barycentric(X, lam)  # (K, L) cost of each segment
+    else:
+        b = sum(w * x for w, x in zip(lam[1:], X[1:])) / (1 - lam[0])  # (K, L) experts' barycenter
+        c = lam[0] * (1 - lam[0]) * (X[0] - b) ** 2
+    return _to_atoms(masses * c, np.take(order, ranks[0][0], axis=1), V[0].shape[1]).reshape(np.shape(vals[0]))
 
 
 def multimarginal_cost(measures, weights=None):
     r"""One-dimensional multi-marginal :math:`MW_2^2` with the barycentric cost: float, or (K,) by row.
 
-    :math:`MW_2^2 = \int_0^1 c(F_0^{-1}(q), \dots, F_P^{-1}(q))\,dq = \tfrac12 \sum_{i,j}
-    \lambda_i\lambda_j W_2^2(\mu_i, \mu_j)` (:math:`F_p^{-1}` the quantile functions), the sum
-    of :func:`mw2_1d_costs`; for equal sizes T, :math:`\frac1T\sum_r c(x_{0,(r)}, \dots)`. Paper
-    Eq. (3), corrected: :math:`\lambda_j` weighs measure j, the cost sums over every measure
-    (not only :math:`\lambda_t |\tilde x^{(p)}_t - \dots|^2`), and the normalisation is 1/T per rank.
+    :math:`MW_2^2 = \int_0^1 c(F_0^{-1}(q), \dots, F_P^{-1}(q))\,dq = \tfrac12 \sum_{i,j} \lambda_i\lambda_j
+    W_2^2(\mu_i, \mu_j)` (:math:`F_p^{-1}` the quantile functions), the sum of :func:`mw2_1d_costs`.
+    Paper Eq. (3), corrected: :math:`\lambda_j` weighs measure j, the cost sums over every measure,
+    and the normalisation is 1/T per rank.
 
     Parameters
     ----------
@@ -360,8 +346,7 @@ def sliced_mw2_squared(measures, theta, weights=None):
 
     Parameters
     ----------
-    measures : list of array_like, each (n_p, d); at least two clouds of any sizes.
-    theta : array_like, shape (K, d), unit rows.
+    measures, theta : list of >= 2 array_like (n_p, d), any sizes; array_like (K, d), unit rows.
     weights : array_like, shape (len(measures),), optional; λ, uniform if None.
     Examples
     --------
@@ -371,8 +356,8 @@ def sliced_mw2_squared(measures, theta, weights=None):
     >>> print(bool(np.isclose(sliced_mw2_squared(mus, theta), pair / 9)))   # ½ Σ_ij λ_i λ_j SW2²
     True
     """
-    theta = _directions(theta)
-    clouds = _clouds(measures, "measures", theta.shape[1], minimum=2)
+    clouds = _clouds(measures, "measures", minimum=2)
+    theta = _directions(theta, clouds[0].shape[1])
     lam = _simplex(weights, len(clouds), "weights")
     return float(_sliced_mean(lambda z: multimarginal_cost(z, lam), theta, clouds))
 
@@ -381,17 +366,14 @@ def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
     r"""SMMOTIL per-state cost: each agent state's share of :math:`\widehat{SMW}_2^2(\mu^a, \mu_1..\mu_P)`.
 
     :math:`C_t = \frac1K \sum_k c^{(k)}_t` with :math:`c^{(k)}_t` the :func:`mw2_1d_costs` of
-    :math:`u^k_t = \langle s_t, \theta_k\rangle` among the projected experts: ``part="tuple"``
-    sums to :math:`\widehat{SMW}_2^2`; ``part="agent"`` is the agent's term
-    :math:`\frac1K\sum_k \sum_{l\ni t} w_l\,\kappa\,(u_l - b^k_l)^2` (κ the agent factor,
-    :func:`barycentric_cost`); the rest of SMW² does not depend on the agent.
+    :math:`u^k_t = \langle s_t, \theta_k\rangle` among the projected experts: ``part="tuple"`` sums to
+    :math:`\widehat{SMW}_2^2`; ``part="agent"`` is the agent's term (the rest does not depend on it).
 
-    Paper Eq. (6), corrected: (i) :math:`\frac1P\sum_{j=1}^{P+1}` is not a barycenter; the
-    target is the experts' barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p/(1-\lambda_a)`
-    (:math:`\frac1P\sum_{p=1}^P` for uniform λ; the mean of all P + 1 measures, agent included,
-    shrinks the gap by the constant factor :math:`(P/(P+1))^2`); (ii) the prefactor 1/(PK)
-    becomes 1/K × the atom mass (1/n for equal lengths) × κ; (iii) η depends on both the expert
-    and the direction; (iv) the costs sum to SMW² only for the full tuple cost, before any reward transform.
+    Paper Eq. (6), corrected: (i) :math:`\frac1P\sum_{j=1}^{P+1}` is not a barycenter; the target is
+    the experts' barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p/(1-\lambda_a)` (the mean of all P + 1
+    measures, agent included, shrinks the gap by the constant :math:`(P/(P+1))^2`); (ii) the
+    prefactor 1/(PK) becomes 1/K × the atom mass × κ; (iii) η depends on both the expert and the
+    direction; (iv) the costs sum to SMW² only for the full tuple cost, before any reward transform.
 
     Parameters
     ----------
@@ -425,10 +407,9 @@ def barycenter_w2_costs(agent, experts, theta, weights=None):
     .. math:: \widehat{SMW}_2^2(\mu^a, \mu_1..\mu_P) = \kappa\,\frac1K\sum_k W_2^2(\theta_k\#\mu^a,
               \bar\nu_k) + \frac1K\sum_k\sum_{p\ge1}\lambda_p W_2^2(\theta_k\#\mu_p, \bar\nu_k)
 
-    (κ the agent factor). The second term does not depend on the agent: SMMOTIL minimises
-    the sliced W2² to the experts' barycenter (paper Sec. 3.2). This is the first term per
-    state over κ, ``sliced_mw2_costs(..., part="agent") / κ``: SCOTIL's cost with the
-    barycenter in place of the experts' mixture (another target, the same units).
+    (κ the agent factor); the second term does not depend on the agent: SMMOTIL minimises the
+    sliced W2² to the experts' barycenter (paper Sec. 3.2). Returned: the first term per state over
+    κ, SCOTIL's cost with the barycenter in place of the experts' mixture (same units).
 
     Parameters
     ----------
@@ -455,23 +436,17 @@ def barycenter_w2_costs(agent, experts, theta, weights=None):
 def cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, transform="exp"):
     r"""Imitation rewards from per-state costs: :math:`\alpha e^{-\beta n c_t}` or :math:`-n c_t`.
 
-    :math:`n c_t` undoes the atom mass 1/n: a squared projected gap averaged over directions,
-    of order :math:`\lVert\Delta\rVert^2/d` in standardised units. ``"exp"`` (default):
-    :math:`r_t = \alpha\exp(-\beta n c_t) \in (0, \alpha]`, PWIL-style [3] (PWIL: α = β = 5 on
-    a Euclidean cost), β = 0 the constant-reward control. ``"negative"``: the literal negative
-    cost :math:`r_t = -n c_t` (α, β unused). The paper feeds the cost itself as the reward
-    (Eq. 5, 6), which rewards moving away from the experts. Positive rewards are a survival
-    bonus on a terminating task (CartPole), negative ones teach failing fast.
+    :math:`n c_t` undoes the atom mass 1/n: a squared projected gap, of order
+    :math:`\lVert\Delta\rVert^2/d` in standardised units. ``"exp"``: :math:`\alpha\exp(-\beta n c_t)
+    \in (0, \alpha]`, PWIL-style [3] (α = β = 5 there), β = 0 the constant-reward control;
+    ``"negative"``: :math:`-n c_t` (α, β unused). The paper feeds the cost itself as the reward
+    (Eq. 5, 6), which rewards moving away from the experts.
 
     Parameters
     ----------
-    costs : array_like, shape (n_states,), >= 0.
+    costs : array_like, shape (n_states,), >= 0; the rewards have the same shape.
     n : int, the agent atoms whose mass 1/n the costs carry (normally ``len(costs)``).
-    alpha, beta : float, alpha > 0 and beta >= 0.
-    transform : {"exp", "negative"}
-    Returns
-    -------
-    rewards : ndarray, shape (n_states,)
+    alpha, beta, transform : float > 0, float >= 0, {"exp", "negative"}.
     Examples
     --------
     >>> c = np.array([0.0, 0.01, 0.02])
@@ -486,8 +461,9 @@ def cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, transform="ex
 class Standardizer:
     r"""State map :math:`z = (s - m)/\sigma` with the pooled experts' mean and floored std.
 
-    Fit on the pooled states of all experts (:meth:`fit`); the same map is then applied to
-    agent and expert states, so the agent is measured in the experts' coordinates.
+    Fit on the pooled states of all experts (:meth:`fit`) and applied to agent and experts alike.
+    A coordinate constant over the experts gets σ = STD_FLOOR: any agent gap there is magnified
+    10⁶ times (:func:`imitation_reward_fn` leaves such coordinates out).
 
     Examples
     --------
@@ -500,6 +476,12 @@ class Standardizer:
     """Per-coordinate mean of the pooled expert states, shape (d,)."""
     std: np.ndarray
     """Per-coordinate population std of the pooled states floored at STD_FLOOR, shape (d,)."""
+
+    def __post_init__(self):
+        mean = _array(self.mean, "mean", "(d,)", (1,))
+        std = _array(self.std, "std", f"({len(mean)},) like mean", (1,), len(mean))
+        if std.min() <= 0:
+            raise ValueError(f"std must be > 0 in every coordinate (fit floors it), got {float(std.min())!r}")
 
     @classmethod
     def fit(cls, demonstrations):
@@ -520,46 +502,64 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
 
     States are standardised with the experts' pooled statistics (:class:`Standardizer`).
     SCOTIL's expert measure is drawn once, here, from ``rng`` (:func:`concatenate_and_subsample`
-    or the whole pool); each call draws K fresh directions from ``rng`` (unbiased Monte Carlo)
-    and applies :func:`cost_to_reward` to the per-state costs. SMMOTIL's costs are divided by
-    the agent factor κ (uniform λ) into SCOTIL's W2² units: ``smmotil_part="agent"`` is
-    :func:`barycenter_w2_costs` (the methods differ only in their target, mixture vs
-    barycenter); ``"tuple"`` (ablation) adds the experts' spread at each state's rank.
+    or the whole pool). Each call draws K fresh directions from the ``rng`` given to that call
+    (unbiased Monte Carlo) and applies :func:`cost_to_reward` to the per-state costs; owning no
+    random state, the function's rewards depend on the states and that ``rng`` only. SMMOTIL's
+    costs are in SCOTIL's W2² units (divided by κ): ``smmotil_part="agent"`` is
+    :func:`barycenter_w2_costs`; ``"tuple"`` (ablation) adds the experts' spread.
+
+    A coordinate constant in every expert (std <= STD_FLOOR) is left out of the cost, with a
+    UserWarning: the experts show no spread to measure a gap against, and the floored std would
+    turn an agent 0.01 off into a reward of exactly 0. The agent's value there earns nothing.
 
     Parameters
     ----------
     method : {"scotil", "smmotil"}
     demonstrations : list of array_like, each (T_p, d); the P expert state trajectories.
-    rng : numpy.random.Generator, source of the subsample and of the directions.
+    rng : seed or Generator (what ``np.random.default_rng`` takes), for SCOTIL's subsample only.
     n_directions : int, K (paper: 50); alpha, beta, transform: as in :func:`cost_to_reward`.
     smmotil_part : {"agent", "tuple"}
     scotil_atoms : int (paper: T = 200); scotil_exact_pool : bool, the whole pool (ablation).
     Returns
     -------
-    reward_fn : callable, ``reward_fn(next_observations (n, d)) -> rewards (n,)``, time order.
+    reward_fn : callable, ``reward_fn(next_observations (n, d), rng) -> rewards (n,)``, time order.
     Examples
     --------
     >>> rng = np.random.default_rng(0)
     >>> demos = [rng.normal(size=(200, 4)) for _ in range(5)]
     >>> reward_fn = imitation_reward_fn("smmotil", demos, rng)
-    >>> near, far = reward_fn(demos[0]).mean(), reward_fn(demos[0] + 3.0).mean()
+    >>> near, far = reward_fn(demos[0], rng).mean(), reward_fn(demos[0] + 3.0, rng).mean()
     >>> print(bool(1.0 >= near > 0.9 > 0.1 > far > 0.0))
     True
     """
-    demos = _check_reward_fn(method, demonstrations, rng, n_directions, alpha, beta, transform,
-                             smmotil_part, scotil_atoms, scotil_exact_pool)
+    _check_choice("method", method, ("scotil", "smmotil"))
+    _check_int("n_directions", n_directions, 1)
+    _check_transform(alpha, beta, transform)
+    _check_choice("smmotil_part", smmotil_part, ("agent", "tuple"))
+    _check_int("scotil_atoms", scotil_atoms, 1)
+    _check_bool("scotil_exact_pool", scotil_exact_pool)
+    demos = _clouds(demonstrations, "demonstrations")
+    if method == "scotil" and not scotil_exact_pool and scotil_atoms > sum(map(len, demos)):
+        raise ValueError(f"scotil_atoms must be <= the {sum(map(len, demos))} pooled expert states, "
+                         f"got {scotil_atoms}: draw fewer, or set scotil_exact_pool=True")
+    rng = _generator(rng)
     scaler = Standardizer.fit(demos)
-    experts = [scaler.transform(s) for s in demos]
-    if method == "scotil":  # one averaged demonstration per run
-        target = np.concatenate(experts) if scotil_exact_pool else concatenate_and_subsample(
-            experts, scotil_atoms, rng)
-    lam_a = 1 / (len(experts) + 1)  # uniform weights
-    kappa = lam_a * (1 - lam_a)  # the agent factor
+    varies = scaler.std > STD_FLOOR  # (d,) the coordinates kept in the cost
+    if not varies.any():
+        raise ValueError("demonstrations must vary in some coordinate, got constant states: nothing to imitate")
+    if not varies.all():
+        warnings.warn(f"demonstrations: coordinates {np.flatnonzero(~varies).tolist()} are constant in every "
+                      f"expert (std <= STD_FLOOR) and are left out of the imitation cost", stacklevel=2)
+    experts = [scaler.transform(s)[:, varies] for s in demos]
+    if method == "scotil":  # one averaged demonstration per run, or the whole pool (ablation)
+        target = (np.concatenate(experts) if scotil_exact_pool
+                  else concatenate_and_subsample(experts, scotil_atoms, rng))
+    kappa = len(experts) / (len(experts) + 1) ** 2  # the agent factor λ_a(1 − λ_a), uniform λ
 
-    def reward_fn(next_observations):
+    def reward_fn(next_observations, rng):
         d = len(scaler.mean)
-        x = scaler.transform(_array(next_observations, "next_observations", f"(n, {d})", (2,), d))
-        theta = sample_directions(n_directions, d, rng)
+        x = scaler.transform(_array(next_observations, "next_observations", f"(n, {d})", (2,), d))[:, varies]
+        theta = sample_directions(n_directions, x.shape[1], rng)
         if method == "scotil":
             costs = sliced_w2_costs(x, target, theta)
         elif smmotil_part == "agent":
@@ -574,27 +574,34 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
 # ---- Input checks of the public functions: shapes, finiteness, magnitude, simplex, types ----
 def _array(x, name, shape, ndims, d=None, projected=False):
     """x as float64 with ndim in ndims, no empty axis, d columns if given, finite, |x| <= MAX_ABS."""
-    arr = np.asarray(x)
+    try:
+        arr = np.asarray(x)
+    except ValueError as err:  # a ragged nested sequence
+        raise ValueError(f"{name} must be an array of shape {shape}, got rows of different lengths") from err
     if arr.dtype.kind not in "fiu":
-        raise TypeError(f"{name} must be an array of real numbers, got dtype {arr.dtype}")
+        raise TypeError(f"{name} must be an array of real numbers (float or int), got dtype {arr.dtype}")
     if arr.ndim not in ndims or 0 in arr.shape or (d is not None and arr.shape[-1] != d):
         raise ValueError(f"{name} must have shape {shape} with no empty axis, got shape {arr.shape}")
     arr = arr.astype(np.float64, copy=False)
     peak = max(arr.max(), -arr.min()) * (np.sqrt(arr.shape[-1]) if projected else 1.0)  # NaN stays
     if not np.isfinite(peak):
-        raise ValueError(f"{name} must contain only finite values, got "
-                         f"{np.count_nonzero(~np.isfinite(arr))} NaN/inf entries")
+        bad = np.count_nonzero(~np.isfinite(arr))
+        raise ValueError(f"{name} must contain only finite values, got {bad} NaN/inf entries: repair them")
     if peak > MAX_ABS:
         what = "max |entry| * sqrt(d)" if projected else "max |entry|"
-        raise ValueError(f"{name} must have {what} <= {MAX_ABS:g} so squared gaps stay finite "
-                         f"(standardise the states, e.g. with Standardizer), got {peak:g}")
+        raise ValueError(f"{name} must have {what} <= {MAX_ABS:g} so squared gaps stay finite, got "
+                         f"{peak:g}: standardise the states (e.g. with Standardizer)")
     return arr
 
 
 def _clouds(clouds, name, d=None, minimum=1):
+    """A list of (T_p, d) arrays: a list or tuple, or one (P, T, d) array stacking them."""
+    if isinstance(clouds, np.ndarray) and clouds.ndim == 2:
+        raise ValueError(f"{name} must be a list of (T_p, d) arrays, got one array of shape "
+                         f"{clouds.shape}: wrap it in a list, [{name}]")
     clouds = list(clouds) if isinstance(clouds, np.ndarray) and clouds.ndim == 3 else clouds
     if not isinstance(clouds, (list, tuple)) or len(clouds) < minimum:
-        raise ValueError(f"{name} must be a list of at least {minimum} (T_p, d) arrays, got {clouds!r:.60}")
+        raise ValueError(f"{name} must be a list of at least {minimum} (T_p, d) arrays, got {_given(clouds)}")
     d = np.shape(clouds[0])[-1] if d is None and np.ndim(clouds[0]) == 2 else d
     return [_array(c, f"{name}[{p}]", f"(T_p, {'d' if d is None else d})", (2,), d, projected=True)
             for p, c in enumerate(clouds)]
@@ -603,44 +610,50 @@ def _clouds(clouds, name, d=None, minimum=1):
 def _simplex(w, size, name):
     if w is None:
         return np.full(size, 1 / size)
-    w = _array(w, name, f"({size},)", (1,), size)
-    if w.min() < 0 or abs(w.sum() - 1) > _TOL:
-        raise ValueError(f"{name} must be >= 0 and sum to 1, got minimum {float(w.min())!r} "
-                         f"and sum {float(w.sum())!r}")
-    return w
+    lam = _array(w, name, f"({size},)", (1,), size)
+    tol = np.sqrt(np.finfo(np.result_type(np.asarray(w), np.float16)).eps)  # √ε of the input's float type
+    if lam.min() < 0 or abs(lam.sum() - 1) > tol:
+        raise ValueError(f"{name} must be >= 0 and sum to 1 (within {tol:.2g}), got minimum "
+                         f"{float(lam.min())!r} and sum {float(lam.sum())!r}")
+    return lam
 
 
-def _directions(theta):
-    theta = _array(theta, "theta", "(K, d)", (2,))
-    err = np.abs(np.linalg.norm(theta, axis=1) - 1)
-    if err.max() > _TOL:
-        raise ValueError(f"theta rows must be unit vectors (|norm - 1| <= {_TOL:g}), got a row of "
-                         f"norm {float(np.linalg.norm(theta[np.argmax(err)]))!r}")
-    return theta
+def _directions(theta, d):
+    directions = _array(theta, "theta", f"(K, {d})", (2,))
+    if directions.shape[1] != d:
+        swapped = ": K and d swapped? sample_directions takes K first" if len(directions) == d else ""
+        raise ValueError(f"theta must have shape (K, {d}), one row per direction and a column per "
+                         f"coordinate of the states, got shape {directions.shape}{swapped}")
+    norms = np.linalg.norm(directions, axis=1)  # (K,)
+    tol = np.sqrt(np.finfo(np.result_type(np.asarray(theta), np.float16)).eps)  # as in _simplex
+    if np.abs(norms - 1).max() > tol:
+        raise ValueError(f"theta rows must be unit vectors (|norm - 1| <= {tol:.2g}), got a row of norm "
+                         f"{float(norms[np.argmax(np.abs(norms - 1))])!r}: divide each row by its norm")
+    return directions
 
 
 def _check_sliced(agent, expert, theta, experts=False):
-    theta = _directions(theta)
-    d = theta.shape[1]
-    agent = _array(agent, "agent", f"(n, {d})", (2,), d, projected=True)
+    agent = _array(agent, "agent", "(n, d)", (2,), projected=True)
+    d = agent.shape[1]
     if experts:
-        return agent, _clouds(expert, "experts", d), theta
-    return agent, _array(expert, "expert", f"(m, {d})", (2,), d, projected=True), theta
+        return agent, _clouds(expert, "experts", d), _directions(theta, d)
+    expert = _array(expert, "expert", f"(m, {d}) like agent", (2,), d, projected=True)
+    return agent, expert, _directions(theta, d)
 
 
 def _weights_for(weights, size, part):
     lam = _simplex(weights, size, "weights")
-    _choice(part, "part", ("tuple", "agent"))
+    _check_choice("part", part, ("tuple", "agent"))
     if part == "agent" and lam[0] >= 1:
-        raise ValueError(f"weights[0] (the agent) must be < 1 for part='agent', got {lam[0]!r}")
+        raise ValueError(f"weights[0] (the agent) must be < 1 for part='agent', got {float(lam[0])!r}")
     return lam
 
 
 def _check_w2_1d(x, y, a, b):
     x = _array(x, "x", "(n,) or (K, n)", (1, 2))
-    y = _array(y, "y", "(m,)" if x.ndim == 1 else f"({len(x)}, m)", (x.ndim,))
+    y = _array(y, "y", "(m,)" if x.ndim == 1 else f"({len(x)}, m) like x", (x.ndim,))
     if y.shape[:-1] != x.shape[:-1]:
-        raise ValueError(f"y must have shape ({len(x)}, m) like x, got shape {y.shape}")
+        raise ValueError(f"y must have shape ({len(x)}, m), one row per row of x, got shape {y.shape}")
     if a is None and b is None:
         return x, y, None, None
     return x, y, _simplex(a, x.shape[-1], "x_weights"), _simplex(b, y.shape[-1], "y_weights")
@@ -648,53 +661,62 @@ def _check_w2_1d(x, y, a, b):
 
 def _check_measures(measures, weights, part):
     if not isinstance(measures, (list, tuple)) or len(measures) < 2:
-        raise ValueError(f"measures must be a list of at least 2 arrays, got {measures!r:.60}")
+        raise ValueError(f"measures must be a list of at least 2 arrays, got {_given(measures)}")
     vals = [_array(m, f"measures[{p}]", "(n_p,) or (K, n_p)", (1, 2)) for p, m in enumerate(measures)]
     for p, v in enumerate(vals):
         if v.shape[:-1] != vals[0].shape[:-1]:
-            raise ValueError(f"measures[{p}] must have the leading shape {vals[0].shape[:-1]} of "
-                             f"measures[0], got shape {v.shape}")
+            raise ValueError(f"measures[{p}] must have the K rows {vals[0].shape[:-1]} of measures[0], "
+                             f"got shape {v.shape}")
     return vals, _weights_for(weights, len(vals), part)
 
 
 def _check_transform(alpha, beta, transform, costs=(0.0,), n=1):
     c = _array(costs, "costs", "(n_states,)", (1,))
     if c.min() < 0:
-        raise ValueError(f"costs must be >= 0, got minimum {float(c.min())!r}")
-    _int(n, "n"), _choice(transform, "transform", ("exp", "negative"))
-    for name, value, bound in (("alpha", alpha, "> 0"), ("beta", beta, ">= 0")):
+        raise ValueError(f"costs must be >= 0 (costs, not rewards), got minimum {float(c.min())!r}")
+    _check_int("n", n, 1)
+    _check_choice("transform", transform, ("exp", "negative"))
+    for name, value, allow_zero in (("alpha", alpha, False), ("beta", beta, True)):
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
-        if not np.isfinite(value) or value < 0 or (value == 0 and bound == "> 0"):
-            raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
+            raise TypeError(f"{name} must be a real number, got {_given(value)}")
+        if not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+            raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value!r}")
     return c
 
 
-def _check_reward_fn(method, demos, rng, K, alpha, beta, transform, part, atoms, exact):
-    _choice(method, "method", ("scotil", "smmotil")), _bool(rng, "rng", *_GENERATOR), _int(K, "n_directions")
-    _check_transform(alpha, beta, transform), _choice(part, "smmotil_part", ("agent", "tuple"))
-    _int(atoms, "scotil_atoms"), _bool(exact, "scotil_exact_pool")
-    demos, pool = _clouds(demos, "demonstrations"), sum(map(len, demos))
-    if method == "scotil" and not exact and atoms > pool:
-        raise ValueError(f"scotil_atoms must be <= the {pool} pooled expert states, got {atoms}")
-    return demos
+def _generator(rng):
+    """rng as a numpy.random.Generator, from whatever np.random.default_rng takes (NumPy SPEC 7)."""
+    seeds = "None, an int >= 0, a SeedSequence, a BitGenerator or a Generator"
+    if isinstance(rng, (bool, np.bool_)):  # default_rng(True) would quietly seed with 1
+        raise TypeError(f"rng must be {seeds}, got bool {rng}")
+    try:
+        return np.random.default_rng(rng)
+    except (TypeError, ValueError) as err:  # ValueError: a negative seed
+        raise type(err)(f"rng must be {seeds}, got {_given(rng)}") from err
 
 
-def _int(value, name):
+def _check_int(name, value, minimum):
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
-    if value < 1:
-        raise ValueError(f"{name} must be >= 1, got {value}")
+        raise TypeError(f"{name} must be an integer >= {minimum}, got {_given(value)}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value}")
+    return int(value)
 
 
-_GENERATOR = (np.random.Generator, "a numpy.random.Generator")
+def _check_bool(name, value):
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {_given(value)}")
+    return bool(value)
 
 
-def _bool(value, name, kind=(bool, np.bool_), what="a bool"):
-    if not isinstance(value, kind):
-        raise TypeError(f"{name} must be {what}, got {type(value).__name__} {value!r}")
-
-
-def _choice(value, name, options):
+def _check_choice(name, value, options):
     if not isinstance(value, str) or value not in options:
-        raise ValueError(f"{name} must be one of {list(options)}, got {value!r}")
+        raise ValueError(f"{name} must be one of {list(options)}, got {_given(value)}")
+
+
+def _given(value):
+    """value for a message, on one line: its type, and its repr when that is short."""
+    text = repr(value)
+    if len(text) <= 40 and "\n" not in text:
+        return f"{type(value).__name__} {text}"
+    return type(value).__name__ + (f" of length {len(value)}" if hasattr(value, "__len__") else "")
