@@ -405,3 +405,97 @@ def test_the_sensitivity_table_has_a_row_per_cell_with_its_numbers_and_words():
     assert lines[-1] == "2 cells at 95%: chance alone makes about 0.1 of them significant."
     no_count = stats.format_sensitivity({"cells": {"p": {"c": {**d, "holm_significant": False}}}})
     assert no_count.splitlines()[-1].endswith("| no |") and len(no_count.splitlines()) == 3
+
+
+# ---------------------------------------------------------------------------------------
+# Edges that the mutation run showed unguarded
+# ---------------------------------------------------------------------------------------
+def test_instability_of_exactly_four_episodes_uses_the_last_two():
+    assert stats.instability([0.0, 0.0, 1.0, 3.0]) == 2.0
+
+
+def test_welch_statistic_from_the_smallest_groups_and_either_group_more_variable():
+    scipy_stats = pytest.importorskip("scipy.stats", reason="SciPy's Welch test is the oracle")
+    for a, b in (([1.0, 3.0], [0.0, 0.5, 2.0]), ([0.0, 0.1, 0.2], [5.0, 9.0, 1.0, 7.0])):
+        ours = stats.bootstrap_difference(a, b, 10, 0.95, np.random.default_rng(1))
+        theirs = scipy_stats.ttest_ind(a, b, equal_var=False)
+        assert ours["welch_t"] == pytest.approx(theirs.statistic, rel=1e-12)
+        assert ours["welch_df"] == pytest.approx(theirs.df, rel=1e-12)
+
+
+def test_groups_without_spread_have_no_welch_statistic_and_raise_no_warning():
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = stats.bootstrap_difference([1.0, 1.0], [2.0, 2.0], 50, 0.9, np.random.default_rng(0))
+        one = stats.bootstrap_difference([3.0], [1.0, 2.0], 50, 0.9, np.random.default_rng(0))
+        both = stats.spread_ratio([2.0, 2.0], [5.0, 5.0], 100, 0.9, np.random.default_rng(0))
+        inf = stats.spread_ratio([0.0, 1.0, 2.0], [5.0, 5.0], 100, 0.9, np.random.default_rng(0))
+    assert out["difference"] == -1.0 and np.isnan(out["welch_t"]) and np.isnan(out["welch_df"])
+    assert np.isnan(one["welch_t"])
+    assert both["ratio"] != both["ratio"] and (both["ci_low"], both["ci_high"]) == (1.0, 1.0)
+    assert inf["ratio"] == np.inf
+
+
+def test_spread_ratio_interval_is_the_order_statistics_of_the_resampled_ratios():
+    a, b = np.array([0.0, 1.0, 5.0, 2.0]), np.array([1.0, 1.5, 0.0])
+    out = stats.spread_ratio(a, b, 3000, 0.9, np.random.default_rng(4))
+    rng = np.random.default_rng(4)  # the same draws, in the same order
+    sa = a[rng.integers(4, size=(3000, 4))].std(axis=1, ddof=1)
+    sb = b[rng.integers(3, size=(3000, 3))].std(axis=1, ddof=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.where(np.isnan(sa / sb), 1.0, sa / sb)
+    assert (out["ci_low"], out["ci_high"]) == tuple(np.quantile(ratios, [0.05, 0.95],
+                                                                method="inverted_cdf"))
+
+
+def test_holm_defaults_to_a_five_percent_family_and_returns_bools():
+    assert stats.holm([0.04]) == [True] and stats.holm([0.06]) == [False]
+    assert stats.holm([0.0, 1.0]) == [True, False]
+    assert all(type(x) is bool for x in stats.holm([0.01, 0.9]))
+
+
+def test_mark_holm_uses_the_level_it_is_given():
+    cells = {"a": {"x": {"p_value": 0.08}}}
+    assert stats.mark_holm(cells, 0.1) == (1, pytest.approx(0.1))
+    assert cells["a"]["x"]["holm_significant"] is True
+
+
+def test_summary_lists_its_seeds_and_scores_and_skips_empty_run_lists():
+    runs = {"random": [], "scotil": [_flat(s) for s in SEEDS]}
+    out = stats.summarize({"p": {"env": "Pendulum", "runs": runs}}, SEEDS, CONFIG)
+    assert out["seeds"] == SEEDS and out["scores"] == stats.SCORES
+    assert list(out["settings"]["p"]["methods"]) == ["scotil"]
+    only = stats.summarize({"p": {"env": "Pendulum", "runs": {"smmotil": runs["scotil"]}}},
+                           SEEDS, CONFIG)["settings"]["p"]
+    assert "smmotil_minus_scotil" not in only and "variance_claim" not in only
+
+
+def test_two_seeds_of_four_episodes_are_enough_for_the_variance_claim():
+    config = SimpleNamespace(**{**vars(CONFIG), "episodes": 4, "final_window": 2})
+    runs = {"scotil": [_run([0.0, 1.0, 0.0, float(s)]) for s in (0, 5)],
+            "smmotil": [_run([0.0, 1.0, 2.0, float(s)]) for s in (0, 1)]}
+    entry = stats.summarize({"p": {"env": "Pendulum", "runs": runs}}, [0, 1], config)["settings"]["p"]
+    assert "variance_claim" in entry
+
+
+def test_the_variance_verdicts_read_their_own_neutral_values():
+    # SCOTIL's spread 1.5 times SMMOTIL's on every resample; its jumps 0.5 larger
+    base = np.linspace(-1.0, 1.0, 40)
+    config = SimpleNamespace(episodes=6, final_window=2, moving_window=2, bootstrap_samples=500,
+                             confidence=0.95)
+    smm = [_run([0.0, 0.0, 0.0, 0.0, x, x]) for x in base]
+    sco = [_run([0.0, 0.0, 0.0, 0.0, 1.5 * x, 1.5 * x + 1.0]) for x in base]
+    claim = stats.summarize({"p": {"env": "Pendulum", "runs": {"scotil": sco, "smmotil": smm}}},
+                            list(range(40)), config)["settings"]["p"]["variance_claim"]
+    spread, jumps = claim["spread_ratio_scotil_over_smmotil"], claim["instability_scotil_minus_smmotil"]
+    assert 1.0 < spread["ci_low"] and spread["ci_high"] < 2.0
+    assert spread["verdict"] == "SCOTIL more variable (paper's claim holds)"
+    assert 0.0 < jumps["ci_low"] and jumps["ci_high"] < 1.0
+    assert jumps["verdict"] == "SCOTIL more variable (paper's claim holds)"
+
+
+def test_the_experts_table_header_names_each_column():
+    header = stats.format_experts({}).split("\n")[0]
+    assert header.split() == ["setting", "parameters", "eval", "return", "demo", "return",
+                              "demo", "length", "train", "s"]
