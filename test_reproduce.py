@@ -376,6 +376,7 @@ def test_the_pendulum_version_reaches_every_pendulum_runs_env(monkeypatch):
     assert made == [None]
 
 
+@pytest.mark.slow
 def test_the_summary_only_fields_change_the_summary_and_no_run(tmp_path, pendulum_sets, plots):
     config = dataclasses.replace(TINY, episodes=6, final_window=3, moving_window=3)
     base = sweep_of(tmp_path, None, pendulum_sets, config=config, seeds=3)
