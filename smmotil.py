@@ -10,11 +10,11 @@ Paper map, in file order (equation -> function)
     Eq. (6)   SMMOTIL per-state cost               sliced_mw2_costs
     Sec. 3.2  barycenter identity                  barycenter_w2_costs
     Sec. 3.3  cost -> reward, states, reward_fn    cost_to_reward, Standardizer, imitation_reward_fn
-Notation: θ (K, d) unit directions (K slices, paper 50); agent states s_1..s_n; expert p has
-T_p states (paper T = 200, P = 5), each of mass 1/T_p; λ_0..λ_P on the simplex weigh the P + 1
-measures, agent first (λ_a = λ_0). Inputs of any real dtype are computed in float64; a list of
-trajectories may be one (P, T, d) array; ``rng`` takes what ``np.random.default_rng`` takes.
-Numpy only: copy it with test_smmotil.py; ``python -m pytest --doctest-modules test_smmotil.py smmotil.py``.
+Notation: θ (K, d) unit directions (K slices, paper 50); agent states s_1..s_n; expert p has T_p states
+(paper T = 200, P = 5), each of mass 1/T_p; λ_0..λ_P on the simplex weigh the P + 1 measures, agent
+first (λ_a = λ_0). Any real dtype is computed in float64; a list of trajectories may be one (P, T, d)
+array; ``rng`` takes what ``np.random.default_rng`` takes. Numpy only: copy it with test_smmotil.py and
+run ``python -m pytest --doctest-modules test_smmotil.py smmotil.py``.
 References (numbered as in the README)
     [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in Imitation
         Learning via Optimal Transport. arXiv:2307.10810.
@@ -71,12 +71,11 @@ def sample_directions(K, d, rng):
 def w2_1d_costs(x, y, x_weights=None, y_weights=None):
     r"""Per-atom share of the squared 2-Wasserstein distance between two 1D measures, batched.
 
-    For :math:`\mu = \sum_i a_i\delta_{x_i}`, :math:`\nu = \sum_j b_j\delta_{y_j}` with
-    cumulative weights :math:`A_i, B_j` of the sorted atoms, the monotone (north-west-corner)
-    plan :math:`\pi_{(i)(j)} = \max(0, \min(A_i, B_j) - \max(A_{i-1}, B_{j-1}))` is optimal
-    (in 1D sorting is optimal for every convex cost of x − y), and atom :math:`x_i` gets
-    :math:`c_i = \sum_j \pi_{ij} (x_i - y_j)^2`, so :math:`\sum_i c_i = W_2^2(\mu, \nu)`. Paper
-    Eq. (2), :math:`\frac1T\sum_t (\tilde x_t - \tilde y_t)^2`, is the equal-size uniform case.
+    For :math:`\mu = \sum_i a_i\delta_{x_i}`, :math:`\nu = \sum_j b_j\delta_{y_j}` with cumulative weights
+    :math:`A_i, B_j` of the sorted atoms, the monotone (north-west-corner) plan :math:`\pi_{(i)(j)} =
+    \max(0, \min(A_i, B_j) - \max(A_{i-1}, B_{j-1}))` is optimal (in 1D sorting is optimal for every
+    convex cost of x − y), and atom :math:`x_i` gets :math:`c_i = \sum_j \pi_{ij} (x_i - y_j)^2`, so
+    :math:`\sum_i c_i = W_2^2(\mu, \nu)`. Paper Eq. (2) is the case of equal sizes and uniform weights.
 
     Parameters
     ----------
@@ -110,18 +109,16 @@ def w2_1d_costs(x, y, x_weights=None, y_weights=None):
 def _segments(cums):
     """Comonotone coupling of M sorted 1D measures from their cumulative weights, each (R, n_p).
 
-    The merged breakpoints q cut (0, 1] into segments (q_{l-1}, q_l] of mass q_l − q_{l−1};
-    segment l couples, in each measure p, its atom at quantile level q_l: the first sorted atom
-    with cumulative weight >= q_l (POT's ``quantile_function``). Returns masses (R, L) and, per
-    measure, those atoms' ranks (R, L).
+    The merged breakpoints q cut (0, 1] into segments (q_{l-1}, q_l] of mass q_l − q_{l−1}; segment l
+    couples, in each measure p, its atom at quantile level q_l: the first sorted atom with cumulative
+    weight >= q_l (POT's ``quantile_function``). Returns masses (R, L) and M ranks (R, L).
     """
-    R = len(cums[0])
     q = np.sort(np.concatenate(cums, axis=1), axis=1)  # (R, N) merged breakpoints
     masses = np.diff(q, axis=1, prepend=0.0)  # (R, N)
     keep = np.any(masses > 0, axis=0)  # tied breakpoints leave empty segments
     ranks = []
     for c in cums:
-        rank = np.array([np.searchsorted(c[r], q[r, keep]) for r in range(R)])  # (R, L)
+        rank = np.array([np.searchsorted(c[r], q[r, keep]) for r in range(len(q))])  # (R, L)
         ranks.append(np.minimum(rank, c.shape[1] - 1))  # min: a rounding tail goes to the last atom
     return masses[:, keep], ranks
 
@@ -137,18 +134,15 @@ def _uniform_segments(sizes):
 
 def _to_atoms(seg, atoms, n):
     """Per-atom costs (K, n): the cost of each segment, seg (K, L), added to its atom (K, L)."""
-    K = seg.shape[0]
-    flat = (atoms + n * np.arange(K)[:, None]).ravel()
-    return np.bincount(flat, weights=seg.ravel(), minlength=K * n).reshape(K, n)
+    flat = (atoms + n * np.arange(len(seg))[:, None]).ravel()  # atom i of row k -> k·n + i
+    return np.bincount(flat, weights=seg.ravel(), minlength=len(seg) * n).reshape(len(seg), n)
 
 
 def _sliced_mean(one_d, theta, clouds):
     """(1/K) Σ_k one_d([θ_k#μ for μ in clouds]) for a 1D function batched over directions."""
-    step = max(1, _CHUNK // (len(clouds) * sum(len(c) for c in clouds)))
-    total = 0.0
-    for k in range(0, len(theta), step):  # chunks of directions: (chunk, L) arrays stay bounded
-        total = total + one_d([theta[k:k + step] @ c.T for c in clouds]).sum(axis=0)
-    return total / len(theta)
+    step = max(1, _CHUNK // (len(clouds) * sum(len(c) for c in clouds)))  # directions per chunk
+    chunks = range(0, len(theta), step)  # chunks of directions: the (chunk, L) arrays stay bounded
+    return sum(one_d([theta[k:k + step] @ c.T for c in clouds]).sum(axis=0) for k in chunks) / len(theta)
 
 
 def sliced_w2_squared(agent, expert, theta):
@@ -176,10 +170,9 @@ def sliced_w2_squared(agent, expert, theta):
 def sliced_w2_costs(agent, expert, theta):
     r"""SCOTIL per-state cost: each agent state's share of the Monte Carlo :math:`\widehat{SW}_2^2`.
 
-    :math:`c_t = \frac1K \sum_k c^{(k)}_t` with :math:`c^{(k)}_t` the :func:`w2_1d_costs` of
-    :math:`u^k_t = \langle s_t, \theta_k\rangle` against the projected expert atoms (for n = m,
-    :math:`\frac1n (u^k_t - v^k_{(\rho_k(t))})^2`, :math:`\rho_k(t)` the rank of :math:`u^k_t`);
-    so :math:`\sum_t c_t = \widehat{SW}_2^2(\mu^a, \mu^e)`.
+    :math:`c_t = \frac1K \sum_k c^{(k)}_t` with :math:`c^{(k)}_t` the :func:`w2_1d_costs` of :math:`u^k_t =
+    \langle s_t, \theta_k\rangle` against the projected expert atoms (for n = m, :math:`\frac1n (u^k_t -
+    v^k_{(\rho_k(t))})^2`, :math:`\rho_k(t)` the rank of :math:`u^k_t`): :math:`\sum_t c_t = \widehat{SW}_2^2`.
 
     Paper Eq. (5), corrected: the gap is squared (the paper's :math:`|\cdot|` sums to SW1, not
     SW2²); each term carries the atom mass 1/n (without it the sum is n·SW2²); the matched
@@ -240,10 +233,9 @@ def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False):
 def barycentric_cost(points, weights):
     r"""Barycentric multi-marginal cost of tuples, :math:`c = \sum_j \lambda_j (x_j - \bar x)^2`.
 
-    With :math:`\bar x = \sum_i \lambda_i x_i`, :math:`c = \tfrac12\sum_{i,j}\lambda_i\lambda_j
-    (x_i - x_j)^2`, a sum of convex functions of differences: in 1D the comonotone coupling is
-    optimal [2]. The integrand of paper Eq. (3), corrected: the weights :math:`\lambda_j` belong
-    to the measures (:math:`\lambda_t` is a typo); every measure adds its term, not only :math:`x^{(p)}`.
+    With :math:`\bar x = \sum_i \lambda_i x_i`, :math:`c = \tfrac12\sum_{i,j}\lambda_i\lambda_j (x_i - x_j)^2`,
+    a sum of convex functions of differences: in 1D the comonotone coupling is optimal [2]. The
+    integrand of paper Eq. (3), corrected: :math:`\lambda_j` weighs measure j (:math:`\lambda_t` is a typo).
 
     The agent factor κ. With the agent first (:math:`\lambda_a = \lambda_0 < 1`) and the experts'
     barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p / (1-\lambda_a)`, :math:`c = \kappa\,(x_0 - b)^2 +
@@ -252,8 +244,7 @@ def barycentric_cost(points, weights):
 
     Parameters
     ----------
-    points : array_like, shape (..., M), one value per measure along the last axis.
-    weights : array_like, shape (M,), λ on the simplex.
+    points, weights : array_like, shape (..., M), one value per measure on the last axis; λ (M,).
     Returns
     -------
     ndarray, shape (...), :math:`c \ge 0`.
@@ -287,8 +278,7 @@ def mw2_1d_costs(measures, weights=None, part="tuple"):
     Parameters
     ----------
     measures : list of M >= 2 array_like, each (n_p,) or (K, n_p); row k is one problem.
-    weights : array_like, shape (M,), optional; λ on the simplex (uniform if None).
-    part : {"tuple", "agent"}; ``"agent"`` needs λ_0 < 1.
+    weights, part : array_like (M,), λ on the simplex, uniform if None; {"tuple", "agent"} (λ_0 < 1).
     Returns
     -------
     costs : ndarray, shape of ``measures[0]``, in its given order.
@@ -319,9 +309,8 @@ def multimarginal_cost(measures, weights=None):
     r"""One-dimensional multi-marginal :math:`MW_2^2` with the barycentric cost: float, or (K,) by row.
 
     :math:`MW_2^2 = \int_0^1 c(F_0^{-1}(q), \dots, F_P^{-1}(q))\,dq = \tfrac12 \sum_{i,j} \lambda_i\lambda_j
-    W_2^2(\mu_i, \mu_j)` (:math:`F_p^{-1}` the quantile functions), the sum of :func:`mw2_1d_costs`.
-    Paper Eq. (3), corrected: :math:`\lambda_j` weighs measure j, the cost sums over every measure,
-    and the normalisation is 1/T per rank.
+    W_2^2(\mu_i, \mu_j)` (:math:`F_p^{-1}` the quantile functions), the sum of :func:`mw2_1d_costs`. Paper
+    Eq. (3), corrected: :math:`\lambda_j` weighs measure j, every measure adds its term, 1/T per rank.
 
     Parameters
     ----------
@@ -340,9 +329,8 @@ def multimarginal_cost(measures, weights=None):
 def sliced_mw2_squared(measures, theta, weights=None):
     r"""Monte Carlo squared sliced multi-marginal 2-Wasserstein :math:`\widehat{SMW}_2^2` (float, no root).
 
-    :math:`\widehat{SMW}_2^2 = \frac1K\sum_k MW_2^2(\theta_k\#\mu_0, \dots, \theta_k\#\mu_P)`:
-    paper Eq. (4) with the sphere integral replaced by the K given directions, each
-    :math:`MW_2^2` the :func:`multimarginal_cost` of the projections.
+    :math:`\widehat{SMW}_2^2 = \frac1K\sum_k MW_2^2(\theta_k\#\mu_0, \dots, \theta_k\#\mu_P)`: paper Eq. (4)
+    over the K given directions, each :math:`MW_2^2` the :func:`multimarginal_cost` of the projections.
 
     Parameters
     ----------
@@ -372,15 +360,14 @@ def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
     Paper Eq. (6), corrected: (i) :math:`\frac1P\sum_{j=1}^{P+1}` is not a barycenter; the target is
     the experts' barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p/(1-\lambda_a)` (the mean of all P + 1
     measures, agent included, shrinks the gap by the constant :math:`(P/(P+1))^2`); (ii) the
-    prefactor 1/(PK) becomes 1/K × the atom mass × κ; (iii) η depends on both the expert and the
-    direction; (iv) the costs sum to SMW² only for the full tuple cost, before any reward transform.
+    prefactor 1/(PK) becomes 1/K × the atom mass × κ; (iii) η depends on the expert and the direction;
+    (iv) the costs sum to SMW² only for the full tuple cost, before any reward transform.
 
     Parameters
     ----------
     agent, theta : array_like, shapes (n, d) (states in time order) and (K, d) (unit rows).
     experts : list of array_like, each (T_p, d); P >= 1 trajectories of any lengths.
-    weights : array_like, shape (P + 1,), optional; λ, agent first, uniform if None.
-    part : {"tuple", "agent"}; ``"agent"`` needs λ_a < 1.
+    weights, part : array_like (P + 1,), λ agent first, uniform if None; {"tuple", "agent"} (λ_a < 1).
     Returns
     -------
     costs : ndarray, shape (n,), in the agent's time order.
@@ -407,9 +394,8 @@ def barycenter_w2_costs(agent, experts, theta, weights=None):
     .. math:: \widehat{SMW}_2^2(\mu^a, \mu_1..\mu_P) = \kappa\,\frac1K\sum_k W_2^2(\theta_k\#\mu^a,
               \bar\nu_k) + \frac1K\sum_k\sum_{p\ge1}\lambda_p W_2^2(\theta_k\#\mu_p, \bar\nu_k)
 
-    (κ the agent factor); the second term does not depend on the agent: SMMOTIL minimises the
-    sliced W2² to the experts' barycenter (paper Sec. 3.2). Returned: the first term per state over
-    κ, SCOTIL's cost with the barycenter in place of the experts' mixture (same units).
+    (κ the agent factor); only the first term depends on the agent: SMMOTIL minimises the sliced W2²
+    to the experts' barycenter (paper Sec. 3.2). Returned: that term per state over κ (W2² units).
 
     Parameters
     ----------
@@ -436,11 +422,10 @@ def barycenter_w2_costs(agent, experts, theta, weights=None):
 def cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, transform="exp"):
     r"""Imitation rewards from per-state costs: :math:`\alpha e^{-\beta n c_t}` or :math:`-n c_t`.
 
-    :math:`n c_t` undoes the atom mass 1/n: a squared projected gap, of order
-    :math:`\lVert\Delta\rVert^2/d` in standardised units. ``"exp"``: :math:`\alpha\exp(-\beta n c_t)
-    \in (0, \alpha]`, PWIL-style [3] (α = β = 5 there), β = 0 the constant-reward control;
-    ``"negative"``: :math:`-n c_t` (α, β unused). The paper feeds the cost itself as the reward
-    (Eq. 5, 6), which rewards moving away from the experts.
+    :math:`n c_t` undoes the atom mass 1/n: a squared projected gap, of order :math:`\lVert\Delta\rVert^2/d`
+    in standardised units. ``"exp"``: :math:`\alpha\exp(-\beta n c_t) \in (0, \alpha]`, PWIL-style [3]
+    (α = β = 5 there), β = 0 the constant-reward control; ``"negative"``: :math:`-n c_t`. The paper feeds
+    the cost itself as the reward (Eq. 5, 6), which rewards moving away from the experts.
 
     Parameters
     ----------
@@ -500,13 +485,12 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
                         scotil_exact_pool=False):
     r"""The episode-end reward function of SCOTIL or SMMOTIL (paper Sec. 3.3).
 
-    States are standardised with the experts' pooled statistics (:class:`Standardizer`).
-    SCOTIL's expert measure is drawn once, here, from ``rng`` (:func:`concatenate_and_subsample`
-    or the whole pool). Each call draws K fresh directions from the ``rng`` given to that call
-    (unbiased Monte Carlo) and applies :func:`cost_to_reward` to the per-state costs; owning no
-    random state, the function's rewards depend on the states and that ``rng`` only. SMMOTIL's
-    costs are in SCOTIL's W2² units (divided by κ): ``smmotil_part="agent"`` is
-    :func:`barycenter_w2_costs`; ``"tuple"`` (ablation) adds the experts' spread.
+    States are standardised with the experts' pooled statistics (:class:`Standardizer`). SCOTIL's
+    expert measure is drawn once, here, from ``rng`` (:func:`concatenate_and_subsample` or the whole
+    pool). Each call draws K fresh directions from the ``rng`` given to that call (unbiased Monte
+    Carlo) and applies :func:`cost_to_reward`; owning no random state, the function's rewards depend
+    on the states and that ``rng`` only. SMMOTIL's costs are in SCOTIL's W2² units (over κ):
+    ``smmotil_part="agent"`` is :func:`barycenter_w2_costs`; ``"tuple"`` adds the experts' spread.
 
     A coordinate constant in every expert (std <= STD_FLOOR) is left out of the cost, with a
     UserWarning: the experts show no spread to measure a gap against, and the floored std would
@@ -518,17 +502,15 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
     demonstrations : list of array_like, each (T_p, d); the P expert state trajectories.
     rng : seed or Generator (what ``np.random.default_rng`` takes), for SCOTIL's subsample only.
     n_directions : int, K (paper: 50); alpha, beta, transform: as in :func:`cost_to_reward`.
-    smmotil_part : {"agent", "tuple"}
-    scotil_atoms : int (paper: T = 200); scotil_exact_pool : bool, the whole pool (ablation).
+    smmotil_part, scotil_atoms, scotil_exact_pool : {"agent", "tuple"}; int (paper: T = 200); bool.
     Returns
     -------
     reward_fn : callable, ``reward_fn(next_observations (n, d), rng) -> rewards (n,)``, time order.
     Examples
     --------
-    >>> rng = np.random.default_rng(0)
-    >>> demos = [rng.normal(size=(200, 4)) for _ in range(5)]
-    >>> reward_fn = imitation_reward_fn("smmotil", demos, rng)
-    >>> near, far = reward_fn(demos[0], rng).mean(), reward_fn(demos[0] + 3.0, rng).mean()
+    >>> demos = [np.random.default_rng(p).normal(size=(200, 4)) for p in range(5)]
+    >>> reward_fn = imitation_reward_fn("smmotil", demos, 0)
+    >>> near, far = reward_fn(demos[0], 1).mean(), reward_fn(demos[0] + 3.0, 1).mean()  # seeds of the calls
     >>> print(bool(1.0 >= near > 0.9 > 0.1 > far > 0.0))
     True
     """
@@ -546,7 +528,7 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
     scaler = Standardizer.fit(demos)
     varies = scaler.std > STD_FLOOR  # (d,) the coordinates kept in the cost
     if not varies.any():
-        raise ValueError("demonstrations must vary in some coordinate, got constant states: nothing to imitate")
+        raise ValueError("demonstrations must vary in at least one coordinate, got constant states")
     if not varies.all():
         warnings.warn(f"demonstrations: coordinates {np.flatnonzero(~varies).tolist()} are constant in every "
                       f"expert (std <= STD_FLOOR) and are left out of the imitation cost", stacklevel=2)
@@ -665,8 +647,7 @@ def _check_measures(measures, weights, part):
     vals = [_array(m, f"measures[{p}]", "(n_p,) or (K, n_p)", (1, 2)) for p, m in enumerate(measures)]
     for p, v in enumerate(vals):
         if v.shape[:-1] != vals[0].shape[:-1]:
-            raise ValueError(f"measures[{p}] must have the K rows {vals[0].shape[:-1]} of measures[0], "
-                             f"got shape {v.shape}")
+            raise ValueError(f"measures[{p}] must have rows {vals[0].shape[:-1]} like measures[0], got {v.shape}")
     return vals, _weights_for(weights, len(vals), part)
 
 
@@ -714,9 +695,6 @@ def _check_choice(name, value, options):
         raise ValueError(f"{name} must be one of {list(options)}, got {_given(value)}")
 
 
-def _given(value):
-    """value for a message, on one line: its type, and its repr when that is short."""
+def _given(value):  # value for a message, on one line: its type, and its repr when that is short
     text = repr(value)
-    if len(text) <= 40 and "\n" not in text:
-        return f"{type(value).__name__} {text}"
-    return type(value).__name__ + (f" of length {len(value)}" if hasattr(value, "__len__") else "")
+    return type(value).__name__ + (f" {text}" if len(text) <= 40 and "\n" not in text else "")
