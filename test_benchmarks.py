@@ -11,6 +11,7 @@ _REPO = Path(__file__).resolve().parent
 # =========================================================================================
 # 5. benchmarks.py and experiments.ipynb
 # =========================================================================================
+@pytest.mark.slow
 def test_benchmark_table_has_a_finite_positive_ratio_for_every_measured_peer():
     import benchmarks
 
@@ -29,6 +30,7 @@ def test_benchmark_table_has_a_finite_positive_ratio_for_every_measured_peer():
     assert len(benchmarks.format_table(rows).splitlines()) == len(rows) + 1
 
 
+@pytest.mark.slow
 def test_notebook_runs_in_quick_mode_without_a_cell_error():
     nbformat = pytest.importorskip("nbformat", reason="nbformat runs the notebook in the tests")
     nbclient = pytest.importorskip("nbclient", reason="nbclient runs the notebook in the tests")
