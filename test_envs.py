@@ -533,8 +533,13 @@ def test_render_human_shows_a_pyplot_window_and_close_closes_it():
         assert env.step(0)[3] is False and env.render() is None
     number = env._figure.number
     assert plt.fignum_exists(number)
+    other = plt.figure()                       # the current figure is not the env's
     env.close()
-    assert not plt.fignum_exists(number)
+    assert not plt.fignum_exists(number) and plt.fignum_exists(other.number)
+    Pendulum(render_mode="human").close()      # nothing rendered: other figures stay open
+    Pendulum(render_mode="rgb_array").close()
+    assert plt.fignum_exists(other.number)
+    plt.close(other)
 
 
 def test_metadata_spec_and_unwrapped_are_gymnasiums():
@@ -549,7 +554,9 @@ def test_metadata_spec_and_unwrapped_are_gymnasiums():
 
 def test_box_samples_equal_gymnasium_box_for_the_same_seed():
     gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
-    low, high = [-1.0, -math.inf, 0.5, -math.inf], [1.0, math.inf, math.inf, 2.0]
+    # two coordinates of each kind: bounded, unbounded, bounded below only, above only
+    low = [-1.0, -math.inf, 0.5, -math.inf, -2.0, -math.inf, 0.0, -math.inf]
+    high = [1.0, math.inf, math.inf, 2.0, 2.0, math.inf, math.inf, 0.0]
     ours, theirs = envs.Box(low, high), gym.spaces.Box(np.array(low), np.array(high),
                                                        dtype=np.float64)
     assert ours.seed(3) == theirs.seed(3) == 3
