@@ -647,7 +647,7 @@ def _check_measures(measures, weights, part):
     vals = [_array(m, f"measures[{p}]", "(n_p,) or (K, n_p)", (1, 2)) for p, m in enumerate(measures)]
     for p, v in enumerate(vals):
         if v.shape[:-1] != vals[0].shape[:-1]:
-            raise ValueError(f"measures[{p}] must have rows {vals[0].shape[:-1]} like measures[0], got {v.shape}")
+            raise ValueError(f"measures[{p}] must have measures[0]'s rows {vals[0].shape[:-1]}, got {v.shape}")
     return vals, _weights_for(weights, len(vals), part)
 
 

@@ -1,8 +1,9 @@
 """Tests of smmotil.py: every identity the paper claims, checked by a number.
 
-Each test's name starts with the paper equation or section it checks: ``test_eq5_...`` is
-Eq. (5), ``test_sec3_1_...`` is Sec. 3.1 (the paper map is in smmotil.py's docstring), so a
-failing test names the equation whose function broke. Needs numpy and pytest only; the
+Each test names the paper equation or section it checks: ``test_eq5_...`` is Eq. (5),
+``test_sec3_1_...`` Sec. 3.1 (the paper map is in smmotil.py's docstring); the rows of the
+input-check tables carry it in their id, ``[eq5-agent-18]``. So a failing test names the
+equation whose function broke. Needs numpy and pytest only; the
 oracles, POT (``import ot``) and SciPy, are optional: without them their tests skip with the
 reason. Run beside smmotil.py with ``python -m pytest test_smmotil.py``.
 
@@ -228,7 +229,7 @@ def test_eq5_sliced_w2_costs_equal_direction_mean_of_pot_plan_rows(m):
     assert np.max(np.abs(sliced_w2_costs(X, Y, theta) - ref)) <= 1e-12
 
 
-def test_eq1_d1_sliced_w2_equals_exact_1d_ot():
+def test_eq1_eq5_d1_sliced_w2_equals_exact_1d_ot():
     rng = _ot_rng(8)
     X, Y = rng.normal(size=(5, 1)), rng.normal(2.0, 1.0, size=(5, 1))
     ref = min(np.mean((X[:, 0] - Y[list(p), 0]) ** 2) for p in itertools.permutations(range(5)))
@@ -381,7 +382,7 @@ def test_eq6_unequal_length_costs_equal_common_quantile_grid_oracle(part):
     assert np.max(np.abs(sliced_mw2_costs(agent, experts, theta, lam, part) - ref)) <= 1e-14
 
 
-def test_eq6_two_measure_tuple_costs_are_quarter_of_sliced_w2_costs():
+def test_eq5_eq6_two_measure_tuple_costs_are_quarter_of_sliced_w2_costs():
     agent, experts, theta = _ot_smmotil_problem(28, (26,), 19)
     # two measures, lambda = (1/2, 1/2): c = lambda_0 lambda_1 (u - x)^2, same coupling as SW2
     C = sliced_mw2_costs(agent, experts, theta)
@@ -604,7 +605,7 @@ def test_eq1_rng_takes_what_default_rng_takes_and_a_seed_gives_the_same_numbers(
     assert np.array_equal(concatenate_and_subsample(demos, 9, 0), concatenate_and_subsample(demos, 9, _ot_rng(0)))
 
 
-def test_eq1_eq5_float32_inputs_give_the_float64_results_of_the_same_values():
+def test_eq3_eq4_eq5_eq6_float32_inputs_give_the_float64_results_of_the_same_values():
     agent, experts, theta = _ot_smmotil_problem(66, (20, 15), 12)
     a32, e32, t32 = agent.astype(np.float32), [e.astype(np.float32) for e in experts], theta.astype(np.float32)
     a64, e64 = a32.astype(np.float64), [e.astype(np.float64) for e in e32]
@@ -632,7 +633,7 @@ def test_eq1_theta_tolerance_follows_its_dtype():
         sliced_w2_squared(np.zeros((5, 3)), np.zeros((4, 3)), (theta * (1 + 1e-3)).astype(np.float32))
 
 
-def test_eq1_swapped_K_and_d_are_blamed_on_theta():
+def test_eq5_swapped_K_and_d_are_blamed_on_theta():
     agent = np.zeros((6, 4))
     with pytest.raises(ValueError, match=r"\btheta\b") as info:
         sliced_w2_costs(agent, agent, sample_directions(4, 50, 0))
@@ -645,15 +646,15 @@ def test_eq1_swapped_K_and_d_are_blamed_on_theta():
     (lambda X: Standardizer.fit(X), "demonstrations"),
     (lambda X: sliced_mw2_costs(X, X, np.eye(3)), "experts"),
     (lambda X: sliced_mw2_squared(X, np.eye(3)), "measures"),
-], ids=["reward_fn", "concatenate", "standardizer", "sliced_mw2_costs", "sliced_mw2_squared"])
-def test_eq6_one_trajectory_where_a_list_is_expected_asks_to_wrap_it_in_a_list(call, name):
+], ids=["sec3_3-reward_fn", "sec3_1-concatenate", "sec3_3-standardizer", "eq6-sliced_mw2_costs", "eq4-sliced_mw2_squared"])
+def test_one_trajectory_where_a_list_is_expected_asks_to_wrap_it_in_a_list(call, name):
     with pytest.raises(ValueError, match=rf"\b{name}\b") as info:
         call(_ot_rng(67).normal(size=(40, 3)))
     message = str(info.value)
     assert "\n" not in message and "list" in message and f"[{name}]" in message
 
 
-def test_eq6_a_stack_of_trajectories_is_accepted_as_their_list_everywhere():
+def test_eq4_eq6_sec3_a_stack_of_trajectories_is_accepted_as_their_list_everywhere():
     agent, experts, theta = _ot_smmotil_problem(49, (12, 12, 12), 9)
     stack = np.stack(experts)  # (P, T, d)
     assert np.array_equal(sliced_mw2_costs(agent, stack, theta), sliced_mw2_costs(agent, experts, theta))
@@ -673,8 +674,8 @@ def test_eq6_a_stack_of_trajectories_is_accepted_as_their_list_everywhere():
     (lambda: w2_1d_costs([[0.0, 1.0], [1.0]], np.zeros(2)), "x"),
     (lambda: mw2_1d_costs([np.zeros(2), [[0.0, 1.0], [1.0]]]), "measures[1]"),
     (lambda: cost_to_reward([[0.1], [0.1, 0.2]], 2), "costs"),
-], ids=["agent", "expert", "theta", "experts", "x", "measures", "costs"])
-def test_eq5_a_ragged_list_is_named_not_left_to_numpy(call, name):
+], ids=["eq1-agent", "eq5-expert", "eq5-theta", "eq6-experts", "eq2-x", "eq3-measures", "sec3_3-costs"])
+def test_a_ragged_list_is_named_not_left_to_numpy(call, name):
     with pytest.raises(ValueError, match=rf"{re.escape(name)}") as info:
         call()
     assert "inhomogeneous" not in str(info.value)
