@@ -425,3 +425,168 @@ def test_check_writable_creates_the_folder_and_refuses_one_under_a_file(tmp_path
     with pytest.raises(ValueError, match=r"\bout\b"):
         sweep.check_writable("out", tmp_path / "file" / "sub")
     assert sweep.check_writable("out", str(tmp_path)) == Path(tmp_path)
+
+
+# ---------------------------------------------------------------------------------------
+# Details the mutation run showed unguarded
+# ---------------------------------------------------------------------------------------
+def _sleep(seconds):
+    import time
+    time.sleep(seconds)
+    return {"x": np.zeros(1)}
+
+
+def _fail_with(exception):
+    raise exception
+
+
+def test_atomic_write_writes_a_temporary_beside_the_file_named_after_it(tmp_path):
+    seen = []
+    sweep.atomic_write(tmp_path / "a.npz", lambda f: seen.extend(p.name for p in tmp_path.iterdir()))
+    (tmp,) = seen
+    assert tmp.startswith("a.npz.") and tmp.endswith(".tmp")
+
+
+def test_write_json_writes_indented_json(tmp_path):
+    sweep.write_json({"a": [1, 2]}, [tmp_path], "s.json")
+    assert (tmp_path / "s.json").read_text() == json.dumps({"a": [1, 2]}, indent=1)
+
+
+def test_canonical_keeps_bools_and_names_the_refused_type():
+    assert sweep.canonical(True) is True and sweep.canonical(np.bool_(True)) is True
+    with pytest.raises(TypeError, match=r"got object"):
+        sweep.canonical(object())
+
+
+def test_result_file_name_carries_a_12_character_digest_of_spec_and_code(tmp_path):
+    task = _toy_task()
+    assert sweep.result_file(tmp_path, task).name == \
+        f"toy__{sweep.digest([task.spec, task.code], 12)}.npz"
+
+
+def test_load_result_refuses_pickled_arrays_and_says_why(tmp_path):
+    task = _toy_task()
+    path = _saved(tmp_path, task, x=np.array([None, 1, 2], dtype=object), k=np.arange(3))
+    saved, why = sweep.load_result(path, task)
+    assert saved is None and why.startswith("unreadable (ValueError")
+    assert sweep.load_result(sweep.result_file(tmp_path, task).with_name("x.npz"), task) == (None, "missing")
+
+
+def test_load_result_leaves_the_metadata_out_and_names_what_it_expected(tmp_path):
+    task = _toy_task()
+    arrays, _ = sweep.load_result(_saved(tmp_path, task), task)
+    assert set(arrays) == {"x", "k"}
+    path = _saved(tmp_path, task, x=np.ones(2), k=np.arange(3))
+    assert sweep.load_result(path, task)[1].endswith("expected float64 and (3,)")
+
+    path.write_bytes(path.read_bytes()[:60])  # a truncated zip
+    assert sweep.load_result(path, task)[1].startswith("unreadable (BadZipFile")
+
+
+def test_why_stale_skips_unreadable_old_files_and_other_specs(tmp_path):
+    _run({0: _toy_task(code={"a.py": "1"})}, tmp_path)
+    (tmp_path / "toy__000000000000.npz").write_bytes(b"damaged")  # sorts first
+    lines = []
+    _run({0: _toy_task(code={"a.py": "2"})}, tmp_path, lines)
+    assert "recomputing toy: a.py changed" in lines
+    lines = []
+    _run({0: _toy_task(value=9.0, code={"a.py": "3"})}, tmp_path, lines)  # a new spec too
+    assert not any(line.startswith("recomputing") for line in lines), lines
+
+
+def test_the_progress_lines_count_the_runs_with_their_score_elapsed_and_eta(tmp_path, monkeypatch):
+    import itertools
+    clock = itertools.count(0.0, 10.0)
+    monkeypatch.setattr(sweep.time, "perf_counter", lambda: next(clock))
+    tasks = {i: _toy_task(f"t{i}", value=float(i)) for i in range(3)}
+    lines = []
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:
+        sweep.run_tasks(tasks, tmp_path, ex, progress=lines.append,
+                        score=lambda arrays: f"x {arrays['x'][0]:.0f}")
+    assert lines[1:] == ["[1/3] t0: x 0 elapsed 10s eta 20s", "[2/3] t1: x 1 elapsed 20s eta 10s",
+                         "[3/3] t2: x 2 elapsed 30s eta 0s"]
+    lines = []
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:
+        sweep.run_tasks({9: _toy_task("t9", value=9.0)}, tmp_path, ex, progress=lines.append)
+    assert lines[1] == "[1/1] t9 elapsed 10s eta 0s"
+
+
+def test_a_stop_names_how_many_runs_are_saved(tmp_path, restore_handlers):
+    tasks = {0: _toy_task("t0"), 1: sweep.Task("t1", _fail_with, (KeyboardInterrupt(15),),
+                                               {"n": 1}, {}, {})}
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:
+        with pytest.raises(sweep.Interrupted) as info:
+            sweep.run_tasks(tasks, tmp_path, ex, progress=lambda s: None)
+    assert info.value.signum == 15
+    assert f"1 of 2 runs are saved in {tmp_path}; run the same command again" in str(info.value)
+
+
+def test_a_crash_does_not_stop_the_runs_after_it():
+    results, failures = sweep.execute({1: (_crash, ("boom",)), 2: (_toy, (1, 2.0))},
+                                      concurrent.futures.ThreadPoolExecutor(1), None,
+                                      lambda k, r: None, lambda s: None, lambda: "")
+    assert list(results) == [2] and [k for k, _ in failures] == [1]
+
+
+def test_the_default_pool_has_a_worker_per_core_that_ignores_ctrl_c():
+    ex = sweep.pool()
+    try:
+        assert ex._max_workers == os.cpu_count() and ex.ends_with_sweep is True
+        assert ex.submit(signal.getsignal, signal.SIGINT).result() == signal.SIG_IGN
+    finally:
+        ex.shutdown()
+    one = sweep.pool(1)
+    assert one._max_workers == 1
+    one.shutdown()
+
+
+def test_a_stop_ends_the_default_pools_running_workers(restore_handlers):
+    ex = sweep.pool(2)
+
+    def on_result(key, result):
+        raise KeyboardInterrupt(signal.SIGINT)
+
+    try:
+        with pytest.raises(sweep.Interrupted):
+            sweep.execute({"quick": (_toy, (1, 1.0)), "long": (_sleep, (60,))}, ex, None,
+                          on_result, lambda s: None, lambda: "")
+        processes = list((ex._processes or {}).values())
+        assert all(not p.is_alive() for p in processes)
+    finally:
+        for p in list((ex._processes or {}).values()):
+            p.kill()
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
+def test_a_stop_without_a_signal_number_is_sigint(restore_handlers):
+    assert str(sweep.Interrupted(signal.SIGTERM)) == "interrupted (SIGTERM): stopped"
+    with pytest.raises(sweep.Interrupted) as info:
+        with sweep.interruptible():
+            raise KeyboardInterrupt
+    assert info.value.signum == signal.SIGINT
+
+
+def test_a_second_signal_exits_at_once_with_its_code(restore_handlers):
+    pid = os.fork()
+    if pid == 0:  # the child: the first signal's handler, then a second signal
+        try:
+            sweep._first_signal(signal.SIGINT, None)
+        except KeyboardInterrupt:
+            signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
+        os._exit(0)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 143
+
+
+@pytest.mark.parametrize("call, given", [
+    (lambda: sweep.check_int("n", 1.5, 0), r"\(float\)"),
+    (lambda: sweep.check_writable("out", 3), r"got int"),
+    (lambda: sweep.check_seeds("s", 1.5), r"\(float\)"),
+])
+def test_the_messages_say_what_was_given(call, given):
+    with pytest.raises(TypeError, match=given):
+        call()
+
+
+def test_seed_zero_and_a_single_seed_are_valid():
+    assert sweep.check_seeds("s", 1) == [0] and sweep.check_seeds("s", [0]) == [0]
