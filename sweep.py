@@ -162,7 +162,7 @@ def _why_stale(results_dir, task):
         if saved.get("spec") == canonical(task.spec) and isinstance(saved.get("code"), dict):
             changed = sorted(k for k in task.code if saved["code"].get(k) != task.code[k])
             if changed:
-                return ", ".join(changed) + (" changed" if len(changed) > 1 else " changed")
+                return ", ".join(changed) + " changed"
     return None
 
 
