@@ -24,6 +24,7 @@ Imitation Learning via Optimal Transport, arXiv:2307.10810 (the others as in the
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import signal
@@ -293,14 +294,10 @@ def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episod
     """
     settings = sweep.check_names("settings", settings, SETTINGS)
     methods = sweep.check_names("methods", methods, RUN_KINDS)
-    seeds, config, results_dir, figures_dir = _check_sweep(seeds, config, episodes, executor,
-                                                           progress, results_dir, figures_dir)
-    with sweep.lock(results_dir, progress):
-        if expert_sets is None and any(m in METHODS for m in methods):
-            expert_sets = ensure_experts(settings, executor=executor, workers=workers,
-                                         progress=progress)
-        if any(m in METHODS for m in methods):
-            _check_expert_sets(expert_sets, settings)
+    imitation_runs = any(m in METHODS for m in methods)
+    with prepared(settings, seeds, config, episodes, executor, workers, progress, results_dir,
+                  figures_dir, expert_sets, imitation_runs) as (seeds, config, results_dir,
+                                                                figures_dir, expert_sets):
         start = time.perf_counter()
         tasks = {}
         for setting in settings:
@@ -312,10 +309,14 @@ def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episod
                         group, method, seed, config, expert_sets[setting] if imitation else None)
         results, failures, computed = sweep.run_tasks(tasks, results_dir, executor, workers,
                                                       progress, _final_score(config))
-        panels = {s: {"env": SETTINGS[s][0], "runs": {
-            m: [results[g, m, seed] for seed in seeds if (g, m, seed) in results]
-            for m in methods for g in [s if m in METHODS else SETTINGS[s][0]]}}
-            for s in settings}
+        panels = {}
+        for setting in settings:
+            runs = {}
+            for method in methods:
+                group = setting if method in METHODS else SETTINGS[setting][0]
+                runs[method] = [results[group, method, seed] for seed in seeds
+                                if (group, method, seed) in results]
+            panels[setting] = {"env": SETTINGS[setting][0], "runs": runs}
         summary = stats.summarize(panels, seeds, config)
         summary["config"] = sweep.canonical(dataclasses.asdict(config))
         summary["code"] = sweep.source_digests(_code_files())
@@ -328,6 +329,23 @@ def run_experiment(settings=tuple(SETTINGS), methods=RUN_KINDS, seeds=10, episod
         raise RuntimeError("runs failed (group, method, seed, error): "
                            + "; ".join(map(str, failures)))
     return summary
+
+
+@contextlib.contextmanager
+def prepared(settings, seeds, config, episodes, executor, workers, progress, results_dir,
+             figures_dir, expert_sets, experts_needed=True):
+    """A sweep's set-up, checks first: its arguments checked, its results dir locked, then
+    its demonstrations loaded (the missing ones trained) and checked against `settings`.
+    Yields (seeds, config, results_dir, figures_dir, expert_sets)."""
+    seeds, config, results_dir, figures_dir = _check_sweep(seeds, config, episodes, executor,
+                                                           progress, results_dir, figures_dir)
+    with sweep.lock(results_dir, progress):
+        if experts_needed:
+            if expert_sets is None:
+                expert_sets = ensure_experts(settings, executor=executor, workers=workers,
+                                             progress=progress)
+            _check_expert_sets(expert_sets, settings)
+        yield seeds, config, results_dir, figures_dir, expert_sets
 
 
 def _check_sweep(seeds, config, episodes, executor, progress, results_dir, figures_dir):

@@ -73,13 +73,9 @@ def run_sensitivity(settings=tuple(rp.SETTINGS), choices=tuple(SENSITIVITY),
     """
     settings = sweep.check_names("settings", settings, rp.SETTINGS)
     choices = sweep.check_names("choices", choices, SENSITIVITY)
-    seeds, base, results_dir, figures_dir = rp._check_sweep(seeds, config, episodes, executor,
-                                                            progress, results_dir, figures_dir)
-    with sweep.lock(results_dir, progress):
-        if expert_sets is None:
-            expert_sets = rp.ensure_experts(settings, executor=executor, workers=workers,
-                                            progress=progress)
-        rp._check_expert_sets(expert_sets, settings)
+    with rp.prepared(settings, seeds, config, episodes, executor, workers, progress,
+                     results_dir, figures_dir, expert_sets) as (seeds, base, results_dir,
+                                                               figures_dir, expert_sets):
         start = time.perf_counter()
         cells_of = [(c, g) for c in choices for g in settings
                     if rp.SETTINGS[g][0] in SENSITIVITY[c].envs]
@@ -170,13 +166,9 @@ def run_targets(settings=tuple(rp.SETTINGS), seeds=10, episodes=None, executor=N
     expert, both methods, and its Figure 3 verdict. Saved runs are reused (the runs of the
     full reproduction, by default). Writes ``targets.json`` and ``targets.png``."""
     settings = sweep.check_names("settings", settings, rp.SETTINGS)
-    seeds, config, results_dir, figures_dir = rp._check_sweep(seeds, config, episodes, executor,
-                                                              progress, results_dir, figures_dir)
-    with sweep.lock(results_dir, progress):
-        if expert_sets is None:
-            expert_sets = rp.ensure_experts(settings, executor=executor, workers=workers,
-                                            progress=progress)
-        rp._check_expert_sets(expert_sets, settings)
+    with rp.prepared(settings, seeds, config, episodes, executor, workers, progress,
+                     results_dir, figures_dir, expert_sets) as (seeds, config, results_dir,
+                                                               figures_dir, expert_sets):
         start = time.perf_counter()
         panels = dict(expert_sets)
         ablate, left_out = DEGENERATE
