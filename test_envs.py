@@ -448,6 +448,12 @@ def test_reset_options_move_the_start_box():
     assert abs(Pendulum().reset(seed=0, options=None)[0][2]) <= 1.0
 
 
+def test_smallest_legal_values_are_accepted():
+    assert CartPole().reset(seed=0, options={"low": 0.1, "high": 0.1})[0].tolist() == [0.1] * 4
+    assert envs.Discrete(1).sample() == 0 and CartPole(gravity=0.5).gravity == 0.5
+    assert Pendulum(gravity=0.5, mass=0.5, length=0.5).gravity == 0.5
+
+
 def test_refused_reset_changes_nothing():
     env = CartPole()
     env.reset(seed=0)
@@ -529,8 +535,12 @@ def test_render_human_shows_a_pyplot_window_and_close_closes_it():
     env = Pendulum(render_mode="human")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)     # Agg: "non-interactive"
-        env.reset(seed=0)
-        assert env.step(0)[3] is False and env.render() is None
+        env.reset(seed=0)                              # reset draws, as Gymnasium's
+        assert env._figure is not None
+        env.state = (0.0, 0.0)
+        env.close()
+        assert env.step(0)[3] is False and env._figure is not None   # and so does step
+        assert env.render() is None
     number = env._figure.number
     assert plt.fignum_exists(number)
     other = plt.figure()                       # the current figure is not the env's
@@ -554,9 +564,10 @@ def test_metadata_spec_and_unwrapped_are_gymnasiums():
 
 def test_box_samples_equal_gymnasium_box_for_the_same_seed():
     gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
-    # two coordinates of each kind: bounded, unbounded, bounded below only, above only
-    low = [-1.0, -math.inf, 0.5, -math.inf, -2.0, -math.inf, 0.0, -math.inf]
-    high = [1.0, math.inf, math.inf, 2.0, 2.0, math.inf, math.inf, 0.0]
+    # 1, 2, 3 and 4 coordinates bounded, unbounded, bounded below only, above only
+    inf = math.inf
+    low = [-1.0, -inf, -inf, 0.5, 0.0, -3.0, -inf, -inf, -inf, -inf]
+    high = [1.0, inf, inf, inf, inf, inf, 2.0, 0.0, -1.0, 5.0]
     ours, theirs = envs.Box(low, high), gym.spaces.Box(np.array(low), np.array(high),
                                                        dtype=np.float64)
     assert ours.seed(3) == theirs.seed(3) == 3
