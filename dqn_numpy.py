@@ -210,7 +210,7 @@ class ReplayBuffer:
     def sample(self, batch_size):
         """``batch_size`` transitions drawn uniformly with replacement: a dict of arrays."""
         if self.size == 0:
-            raise ValueError("cannot sample from an empty ReplayBuffer (size=0)")
+            raise ValueError("ReplayBuffer is empty (size=0): add transitions before sampling")
         idx = self.rng.integers(0, self.size, batch_size)     # (B,) uniform on filled slots
         return {name: getattr(self, name)[idx] for name in _FIELDS}
 

@@ -333,6 +333,8 @@ def test_updates_start_after_learning_starts_and_follow_train_every():
     assert np.isfinite(agent.online.params).all()      # keep_best without evaluations: kept
     _, agent = _dqn_counter_run(length=10, episodes=3, learning_starts=0, batch_size=12)
     assert agent.n_updates == 10                       # batch_size still gates: from episode 3
+    _, agent = _dqn_counter_run(length=9, episodes=3, learning_starts=18, batch_size=8)
+    assert agent.n_updates == 9                        # exactly learning_starts stored: updates
 
 
 def test_target_network_syncs_every_target_update_every_updates():
@@ -374,6 +376,7 @@ def test_rollout_returns_next_states_and_the_return_and_honours_max_steps():
     assert total == 10.0 * 15 + 2 * 5
     states, total = dq.rollout(_dqn_CounterEnv(length=50), lambda obs: 0, seed=0, max_steps=3)
     assert len(states) == 3 and total == 60.0
+    assert dq.rollout(_dqn_CounterEnv(length=50), lambda obs: 0, seed=0, max_steps=1)[1] == 10.0
     returns = dq.evaluate(dq.DQNAgent(2, 3, dq.DQNConfig(max_steps=4)), _dqn_CounterEnv(50), 3, 0)
     assert returns.shape == (3,) and np.all((returns >= 100.0) & (returns <= 108.0))
 
@@ -407,7 +410,28 @@ def test_train_defaults_to_dqnconfig_and_300_episodes():
 def test_boundary_configs_are_accepted():
     assert dq.DQNConfig(eps_start=0.5, eps_end=0.5).eps_end == 0.5
     assert dq.DQNConfig(buffer_size=32, batch_size=32).batch_size == 32
+    edges = dict(gamma=0.0, eps_start=0.0, eps_end=0.0, adam_beta1=0.0, adam_beta2=0.0,
+                 hidden=(1,), seed=0, eval_every=0, learning_starts=0, eps_decay_episodes=0)
+    assert dataclasses.asdict(dq.DQNConfig(**edges)).items() >= edges.items()
+    assert dq.DQNConfig(gamma=1.0, eps_start=1.0, eps_end=1.0).gamma == 1.0
     assert dq.DQNAgent(4, 1).greedy_action(np.zeros(4)) == 0
+    assert dq.DQNAgent(1, 2).greedy_action(np.zeros(1)) in (0, 1)
+
+
+def test_agent_hands_the_config_to_adam():
+    cfg = dq.DQNConfig(lr=0.25, adam_beta1=0.5, adam_beta2=0.75, adam_eps=0.125)
+    optim = dq.DQNAgent(2, 2, cfg).optim
+    assert (optim.lr, optim.beta1, optim.beta2, optim.eps) == (0.25, 0.5, 0.75, 0.125)
+
+
+def test_load_refuses_an_archive_with_pickled_objects(tmp_path):
+    agent = dq.DQNAgent(2, 3, dq.DQNConfig(hidden=(4,)))
+    path = agent.save(tmp_path / "agent")
+    with np.load(path) as z:
+        arrays = dict(z)
+    np.savez(path, **{**arrays, "obs_dim": np.array([2], dtype=object)})   # needs a pickle
+    with pytest.raises(ValueError, match="allow_pickle"):
+        dq.DQNAgent.load(path)
 
 
 def test_keep_best_returns_the_weights_of_the_best_evaluation():
@@ -585,6 +609,7 @@ def test_float32_agent_computes_the_float64_loss_and_gradient_to_float32_precisi
     assert agents["float32"].online.params.dtype == np.float32 == g32.dtype
     a32 = agents["float32"]
     assert a32.buffer.obs.dtype == a32.buffer.reward.dtype == a32.optim.m.dtype == np.float32
+    assert a32.buffer.next_obs.dtype == np.float32
     assert a32.target.params.dtype == np.float32 and a32.buffer.terminated.dtype == bool
     assert agents["float32"].q_values(np.zeros(4)).dtype == np.float32
     assert abs(l32 - l64) < 1e-5 * abs(l64) and _dqn_rel_err(g32, g64) < 1e-5
@@ -674,5 +699,5 @@ _DQN_BAD_INPUTS = [
 
 @pytest.mark.parametrize("call,exc,argument", _DQN_BAD_INPUTS)
 def test_dqn_bad_input_raises_naming_the_argument(call, exc, argument):
-    with pytest.raises(exc, match=rf"\b{argument}\b"):
+    with pytest.raises(exc, match=rf"^{argument}\b"):   # the message starts with the argument
         call()
