@@ -366,6 +366,7 @@ def test_a_stop_during_execute_cancels_and_names_what_is_saved(restore_handlers)
         with pytest.raises(sweep.Interrupted, match=r"SIGTERM.*1 of 2 saved; run the same") as info:
             sweep.execute({1: (_toy, (1, 1.0)), 2: (_toy, (1, 2.0))}, ex, None, on_result,
                           lambda s: None, lambda: "1 of 2 saved")
+        assert ex.submit(int, "7").result() == 7  # a caller's executor is not shut down
     assert info.value.exit_code == 143
 
 
@@ -425,6 +426,9 @@ def test_check_writable_creates_the_folder_and_refuses_one_under_a_file(tmp_path
     with pytest.raises(ValueError, match=r"\bout\b"):
         sweep.check_writable("out", tmp_path / "file" / "sub")
     assert sweep.check_writable("out", str(tmp_path)) == Path(tmp_path)
+    if Path("/proc/self").is_dir():  # a folder that exists but takes no file, even for root
+        with pytest.raises(ValueError, match=r"\bout\b"):
+            sweep.check_writable("out", "/proc/self")
 
 
 # ---------------------------------------------------------------------------------------
@@ -478,6 +482,8 @@ def test_load_result_leaves_the_metadata_out_and_names_what_it_expected(tmp_path
     assert set(arrays) == {"x", "k"}
     path = _saved(tmp_path, task, x=np.ones(2), k=np.arange(3))
     assert sweep.load_result(path, task)[1].endswith("expected float64 and (3,)")
+    path = _saved(tmp_path, task, x=np.ones(3), k=np.arange(3, dtype=np.int32))
+    assert sweep.load_result(path, task)[1].endswith("expected int64 and (None,)")
 
     path.write_bytes(path.read_bytes()[:60])  # a truncated zip
     assert sweep.load_result(path, task)[1].startswith("unreadable (BadZipFile")
@@ -543,17 +549,19 @@ def test_the_default_pool_has_a_worker_per_core_that_ignores_ctrl_c():
 def test_a_stop_ends_the_default_pools_running_workers(restore_handlers):
     ex = sweep.pool(2)
 
-    def on_result(key, result):
+    processes = []
+
+    def on_result(key, result):  # the long run is still running in its worker
+        processes.extend(ex._processes.values())
         raise KeyboardInterrupt(signal.SIGINT)
 
     try:
         with pytest.raises(sweep.Interrupted):
             sweep.execute({"quick": (_toy, (1, 1.0)), "long": (_sleep, (60,))}, ex, None,
                           on_result, lambda s: None, lambda: "")
-        processes = list((ex._processes or {}).values())
-        assert all(not p.is_alive() for p in processes)
+        assert processes and all(not p.is_alive() for p in processes)
     finally:
-        for p in list((ex._processes or {}).values()):
+        for p in processes:
             p.kill()
         ex.shutdown(wait=False, cancel_futures=True)
 
@@ -567,6 +575,8 @@ def test_a_stop_without_a_signal_number_is_sigint(restore_handlers):
 
 
 def test_a_second_signal_exits_at_once_with_its_code(restore_handlers):
+    with pytest.raises(KeyboardInterrupt):  # the first signal: raise once, here too
+        sweep._first_signal(signal.SIGINT, None)
     pid = os.fork()
     if pid == 0:  # the child: the first signal's handler, then a second signal
         try:
