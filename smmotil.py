@@ -438,7 +438,11 @@ def cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, transform="ex
     >>> print(bool(np.allclose(cost_to_reward(c, 100), np.exp(-np.array([0.0, 1.0, 2.0])))))
     True
     """
-    c = _check_transform(alpha, beta, transform, costs, n)
+    c = _array(costs, "costs", "(n_states,)", (1,))
+    if c.min() < 0:
+        raise ValueError(f"costs must be >= 0 (costs, not rewards), got minimum {float(c.min())!r}")
+    _check_int("n", n, 1)
+    _check_transform(alpha, beta, transform)
     return float(alpha) * np.exp(-float(beta) * n * c) if transform == "exp" else -n * c
 
 
@@ -547,7 +551,7 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
         elif smmotil_part == "agent":
             costs = barycenter_w2_costs(x, experts, theta)
         else:
-            costs = sliced_mw2_costs(x, experts, theta, part="tuple") / kappa
+            costs = sliced_mw2_costs(x, experts, theta) / kappa  # the full tuple cost, the default part
         return cost_to_reward(costs, len(x), alpha, beta, transform)
 
     return reward_fn
@@ -651,18 +655,13 @@ def _check_measures(measures, weights, part):
     return vals, _weights_for(weights, len(vals), part)
 
 
-def _check_transform(alpha, beta, transform, costs=(0.0,), n=1):
-    c = _array(costs, "costs", "(n_states,)", (1,))
-    if c.min() < 0:
-        raise ValueError(f"costs must be >= 0 (costs, not rewards), got minimum {float(c.min())!r}")
-    _check_int("n", n, 1)
+def _check_transform(alpha, beta, transform):
     _check_choice("transform", transform, ("exp", "negative"))
     for name, value, allow_zero in (("alpha", alpha, False), ("beta", beta, True)):
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise TypeError(f"{name} must be a real number, got {_given(value)}")
         if not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
             raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value!r}")
-    return c
 
 
 def _generator(rng):

@@ -3,9 +3,9 @@
 Each test names the paper equation or section it checks: ``test_eq5_...`` is Eq. (5),
 ``test_sec3_1_...`` Sec. 3.1 (the paper map is in smmotil.py's docstring); the rows of the
 input-check tables carry it in their id, ``[eq5-agent-18]``. So a failing test names the
-equation whose function broke. Needs numpy and pytest only; the
-oracles, POT (``import ot``) and SciPy, are optional: without them their tests skip with the
-reason. Run beside smmotil.py with ``python -m pytest test_smmotil.py``.
+equation whose function broke. Needs numpy and pytest only; the oracles, POT (``import ot``)
+and SciPy, are optional: without them their tests skip with the reason. Run beside
+smmotil.py with ``python -m pytest test_smmotil.py``.
 
 Grading a copy. ``SMMOTIL_UNDER_TEST=/path/to/student/smmotil.py python -m pytest test_smmotil.py``
 runs these tests against that file instead of the smmotil.py next to this one.
@@ -714,6 +714,47 @@ def test_eq1_sliced_w2_with_our_directions_estimates_what_pot_estimates_with_its
     theirs = ot.sliced_wasserstein_distance(X, Y, n_projections=L, p=2, seed=np.random.RandomState(72)) ** 2
     # two independent Monte Carlo estimates of the same SW2²: 5 standard errors of their difference
     assert abs(ours - theirs) <= 5 * np.sqrt(2 / L) * per_direction.std()
+
+
+# ---- Messages say what was expected and what was given, on one line ------------------------
+_LONG = "s" * 60
+_SAID = [  # (equation, call, exception, what the message must show, what it must not dump)
+    ("eq3", lambda: barycentric_cost(np.zeros((0, 3)), [0.5, 0.5]), ValueError, ["(..., M)", "(0, 3)"], []),
+    ("sec3_3", lambda: Standardizer(np.zeros((2, 2)), np.ones(2)), ValueError, ["(d,)", "(2, 2)"], []),
+    ("sec3_3", lambda: Standardizer(np.zeros(2), np.ones(3)), ValueError, ["(2,)", "(3,)"], []),
+    ("sec3_3", lambda: Standardizer.fit([_ot_demos()[0]]).transform(np.zeros((2, 2))), ValueError, ["(n, 4)", "(2, 2)"], []),
+    ("sec3_3", lambda: imitation_reward_fn("smmotil", _ot_demos(), 0)(np.zeros((3, 2)), 0), ValueError,
+     ["(n, 4)", "(3, 2)"], []),
+    ("sec3_3", lambda: cost_to_reward(np.zeros((2, 2)), 4), ValueError, ["(n_states,)", "(2, 2)"], []),
+    ("eq1", lambda: sample_directions(2.5, 3, 0), TypeError, ["float 2.5"], []),
+    ("sec3_1", lambda: concatenate_and_subsample([np.zeros((4, 3))], 2, 0, replace=1), TypeError, ["int 1"], []),
+    ("sec3_3", lambda: cost_to_reward(np.array([0.1]), 10, transform=_LONG), ValueError, ["str"], [_LONG]),
+    ("eq1", lambda: sample_directions(np.ones((20, 20)), 3, 0), TypeError, ["ndarray"], ["1."]),
+]
+
+
+@pytest.mark.parametrize("call, exc, shown, hidden", [row[1:] for row in _SAID],
+                         ids=[f"{row[0]}-{i}" for i, row in enumerate(_SAID)])
+def test_messages_show_the_expected_and_the_given_on_one_line(call, exc, shown, hidden):
+    with pytest.raises(exc) as info:
+        call()
+    message = str(info.value)
+    assert "\n" not in message
+    assert all(re.search(rf"(?<!\w){re.escape(text)}(?!\w)", message) for text in shown), message
+    assert not any(text in message for text in hidden), message
+
+
+def test_sec3_3_reward_fn_takes_the_smallest_sizes_and_warns_at_the_callers_line():
+    demos = _ot_demos()
+    assert imitation_reward_fn("scotil", demos, 0, n_directions=1, scotil_atoms=1)(demos[0], 1).shape == (40,)
+    with pytest.warns(UserWarning) as record:
+        imitation_reward_fn("smmotil", [np.column_stack([d, np.zeros(len(d))]) for d in demos], 0)
+    assert record[0].filename == __file__  # stacklevel: the warning points at the caller's line
+
+
+def test_eq2_eq3_cached_uniform_couplings_are_read_only():
+    masses, ranks = smmotil._uniform_segments((3, 4))
+    assert not masses.flags.writeable and not any(r.flags.writeable for r in ranks)
 
 
 # ---- Bad input: each check of the module, its exception type and the argument it names ----
