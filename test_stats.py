@@ -55,6 +55,11 @@ def test_moving_average_refuses_a_bad_window_naming_it(window, error):
         stats.moving_average([1.0, 2.0], window)
 
 
+def test_a_bad_window_message_says_what_was_given():
+    with pytest.raises(TypeError, match=r"\(float\)"):
+        stats.moving_average([1.0, 2.0], 2.0)
+
+
 def test_instability_is_the_mean_absolute_change_over_the_second_half():
     assert stats.instability([0.0, 0.0, 1.0, 3.0, 2.0]) == 1.5     # second half: 1, 3, 2
     assert stats.instability([0.0, 100.0, 5.0, 5.0, 5.0, 6.0]) == pytest.approx(0.5)
@@ -352,7 +357,12 @@ def test_a_summary_without_both_methods_has_no_difference():
 
 
 def test_the_summary_is_the_same_for_the_same_runs():
-    assert _summary(_late, _flat) == _summary(_late, _flat)
+    noisy = lambda s: _run(np.random.default_rng(s).normal(0.0, 1.0, 6))  # noqa: E731
+    assert _summary(noisy, _flat) == _summary(noisy, _flat)
+    assert _summary(noisy, _flat)["settings"]["pendulum-length"]["smmotil_minus_scotil"][
+        "ci_low"] != _summary(noisy, _flat, config=SimpleNamespace(
+            **{**vars(CONFIG), "bootstrap_samples": 4001}))["settings"]["pendulum-length"][
+        "smmotil_minus_scotil"]["ci_low"]
 
 
 def test_format_experts_lists_each_expert_with_its_numbers():
