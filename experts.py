@@ -219,3 +219,17 @@ def ensure_experts(settings=tuple(SETTINGS), regenerate=False, executor=None, wo
         save_experts(expert_set, data_dir)
         out[setting] = expert_set
     return out
+
+
+def random_expert_set(setting, steps=40, seed=0):
+    """Stand-in demonstrations for tests and quick looks: each Table 1 expert of `setting`
+    plays `steps` steps (at most) of uniformly random actions from a seeded start."""
+    rng = np.random.default_rng(seed)
+    env_name = SETTINGS[sweep.check_choice("setting", setting, SETTINGS)][0]
+    states, meta = [], []
+    for params in expert_params(setting):
+        env = envs.make(env_name, max_steps=sweep.check_int("steps", steps, 1), **params)
+        policy = lambda obs: int(rng.integers(env.n_actions))  # noqa: E731
+        states.append(dqn_numpy.rollout(env, policy, int(rng.integers(1000)))[0])
+        meta.append({"params": params})
+    return ExpertSet(setting, tuple(states), tuple(meta))

@@ -9,26 +9,12 @@ import json
 import numpy as np
 import pytest
 
-import dqn_numpy as dq
 import envs
 import experts
 
 
 def quiet(line):
     pass
-
-
-def random_expert_set(setting, steps=40, seed=0):
-    """Short random-policy demonstrations of the five experts: fast stand-ins for tests."""
-    rng = np.random.default_rng(seed)
-    env_name, _ = experts.SETTINGS[setting]
-    states, meta = [], []
-    for params in experts.expert_params(setting):
-        env = envs.make(env_name, max_steps=steps, **params)
-        states.append(dq.rollout(env, lambda obs: int(rng.integers(env.n_actions)),
-                                 int(rng.integers(1000)))[0])
-        meta.append({"params": params})
-    return experts.ExpertSet(setting, tuple(states), tuple(meta))
 
 
 # ---------------------------------------------------------------------------------------
@@ -98,7 +84,7 @@ def test_pendulum_demonstrations_that_reach_the_speed_clip_are_v0_not_v1(setting
 
 
 def test_save_and_load_experts_round_trip(tmp_path):
-    sets = random_expert_set("cartpole-mass")
+    sets = experts.random_expert_set("cartpole-mass")
     experts.save_experts(sets, tmp_path)
     loaded = experts.load_experts("cartpole-mass", tmp_path)
     assert loaded.digest() == sets.digest() and loaded.meta == sets.meta
@@ -134,7 +120,7 @@ def _damage(path, how):
 ], ids=["truncated", "empty", "not-a-zip", "nan", "inf", "dimension", "float32", "no-states",
         "missing-key", "extra-key", "bad-json", "other-setting"])
 def test_a_damaged_demonstration_file_names_itself_and_the_remedy(tmp_path, how):
-    experts.save_experts(random_expert_set("cartpole-mass"), tmp_path)
+    experts.save_experts(experts.random_expert_set("cartpole-mass"), tmp_path)
     path = experts.expert_file("cartpole-mass", tmp_path)
     _damage(path, how)
     with pytest.raises(ValueError, match=r"--regenerate-experts") as info:
@@ -143,7 +129,7 @@ def test_a_damaged_demonstration_file_names_itself_and_the_remedy(tmp_path, how)
 
 
 def test_a_nan_in_a_demonstration_is_called_not_finite(tmp_path):
-    experts.save_experts(random_expert_set("cartpole-mass"), tmp_path)
+    experts.save_experts(experts.random_expert_set("cartpole-mass"), tmp_path)
     path = experts.expert_file("cartpole-mass", tmp_path)
     _damage(path, lambda a: a["states_1"].__setitem__((0, 0), np.nan))
     with pytest.raises(ValueError, match=r"\bstates_1\b.*not finite"):

@@ -15,27 +15,13 @@ import numpy as np
 import pytest
 
 import dqn_numpy as dq
-import envs
+import experts
 import figures
 import reproduce as rp
-import smmotil
 import sweep
 
 REPO = Path(__file__).resolve().parent
 TINY = rp.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
-
-
-def random_expert_set(setting, steps=40, seed=0):
-    """Short random-policy demonstrations of the five experts: fast stand-ins for tests."""
-    rng = np.random.default_rng(seed)
-    env_name, _ = rp.SETTINGS[setting]
-    states, meta = [], []
-    for params in rp.expert_params(setting):
-        env = envs.make(env_name, max_steps=steps, **params)
-        states.append(dq.rollout(env, lambda obs: int(rng.integers(env.n_actions)),
-                                 int(rng.integers(1000)))[0])
-        meta.append({"params": params})
-    return rp.ExpertSet(setting, tuple(states), tuple(meta))
 
 
 class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
@@ -76,7 +62,7 @@ def run_files(folder, pattern="*__seed*.npz"):
 
 @pytest.fixture(scope="module")
 def pendulum_sets():
-    return {"pendulum-length": random_expert_set("pendulum-length")}
+    return {"pendulum-length": experts.random_expert_set("pendulum-length")}
 
 
 # ---------------------------------------------------------------------------------------
@@ -177,7 +163,7 @@ def test_saved_run_with_other_config_is_recomputed_and_both_are_kept(tmp_path, p
 def test_other_demonstrations_recompute_the_imitation_runs_only(tmp_path, pendulum_sets, plots):
     with CountingExecutor() as ex:
         sweep_of(tmp_path, ex, pendulum_sets, methods=("scotil", "random"), seeds=1)
-    other = {"pendulum-length": random_expert_set("pendulum-length", seed=1)}
+    other = {"pendulum-length": experts.random_expert_set("pendulum-length", seed=1)}
     with CountingExecutor() as ex:
         sweep_of(tmp_path, ex, other, methods=("scotil", "random"), seeds=1)
     assert ex.submitted == [("pendulum-length", "scotil", 0)]
@@ -243,7 +229,7 @@ READERS = {  # field: (a value other than the default, the run kinds whose spec 
     "confidence": (0.9, set()),
     "dqn": (dq.DQNConfig(lr=2e-3), ALL - {"random"}),
 }
-EXPERT_SETS = {s: random_expert_set(s) for s in ("pendulum-length", "cartpole-length")}
+EXPERT_SETS = {s: experts.random_expert_set(s) for s in ("pendulum-length", "cartpole-length")}
 
 
 def _keys(config, runs):
@@ -298,7 +284,7 @@ def test_a_run_is_keyed_by_its_seed_group_and_demonstrations():
     assert key != sweep.result_file("r", rp.make_task("pendulum-length", "scotil", 1, config, demos))
     assert key != sweep.result_file("r", rp.make_task("pendulum-mass", "scotil", 0, config, dataclasses.replace(demos, setting="pendulum-mass")))
     assert key != sweep.result_file("r", rp.make_task("pendulum-length", "scotil", 0, config,
-                                                      random_expert_set("pendulum-length", 10, 1)))
+                                                      experts.random_expert_set("pendulum-length", 10, 1)))
 
 
 def test_the_cache_key_carries_the_digest_of_each_file_a_run_executes():
@@ -312,7 +298,7 @@ def test_the_cache_key_carries_the_digest_of_each_file_a_run_executes():
 # ---------------------------------------------------------------------------------------
 NO_LEARNING = dq.DQNConfig(learning_starts=10**6)
 FAST_LEARNING = dq.DQNConfig(learning_starts=20, batch_size=8)
-CHOICE_SETS = {s: random_expert_set(s, steps=60) for s in ("pendulum-length", "cartpole-length")}
+CHOICE_SETS = {s: experts.random_expert_set(s, steps=60) for s in ("pendulum-length", "cartpole-length")}
 
 
 def _history(config, method, group):
@@ -394,7 +380,7 @@ def test_the_summary_only_fields_change_the_summary_and_no_run(tmp_path, pendulu
 # One run
 # ---------------------------------------------------------------------------------------
 def test_same_seed_gives_the_same_curve_bit_for_bit():
-    sets = random_expert_set("cartpole-length")
+    sets = experts.random_expert_set("cartpole-length")
     a, _ = rp.imitate("smmotil", "cartpole-length", 3, TINY, sets)
     b, _ = rp.imitate("smmotil", "cartpole-length", 3, TINY, sets)
     c, _ = rp.imitate("smmotil", "cartpole-length", 4, TINY, sets)
@@ -481,12 +467,12 @@ BAD_SWEEP = [
      "expert_sets"),
     ({"methods": ["scotil"], "expert_sets": [1]}, TypeError, "expert_sets"),
     ({"methods": ["scotil"], "expert_sets": {}}, ValueError, "expert_sets"),
-    ({"methods": ["scotil"], "expert_sets": {"pendulum-length": random_expert_set("cartpole-length", 5)}},
+    ({"methods": ["scotil"], "expert_sets": {"pendulum-length": experts.random_expert_set("cartpole-length", 5)}},
      ValueError, "expert_sets"),
     ({"methods": ["scotil"], "expert_sets": {"pendulum-length": dataclasses.replace(
-        random_expert_set("cartpole-length", 5), setting="pendulum-length")}}, ValueError, "expert_sets"),
+        experts.random_expert_set("cartpole-length", 5), setting="pendulum-length")}}, ValueError, "expert_sets"),
     ({"methods": ["scotil"], "expert_sets": {"pendulum-length": dataclasses.replace(
-        random_expert_set("pendulum-length", 5), states=random_expert_set("pendulum-length", 5).states[:4])}},
+        experts.random_expert_set("pendulum-length", 5), states=experts.random_expert_set("pendulum-length", 5).states[:4])}},
      ValueError, "expert_sets"),
 ]
 

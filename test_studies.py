@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import dqn_numpy as dq
-import envs
 import experts
 import figures
 import reproduce as rp
@@ -22,19 +21,7 @@ import sweep
 TINY = rp.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
 
 
-def random_expert_set(setting, steps=60, seed=0):
-    rng = np.random.default_rng(seed)
-    env_name, _ = experts.SETTINGS[setting]
-    states, meta = [], []
-    for params in experts.expert_params(setting):
-        env = envs.make(env_name, max_steps=steps, **params)
-        states.append(dq.rollout(env, lambda obs: int(rng.integers(env.n_actions)),
-                                 int(rng.integers(1000)))[0])
-        meta.append({"params": params})
-    return experts.ExpertSet(setting, tuple(states), tuple(meta))
-
-
-SETS = {"pendulum-length": random_expert_set("pendulum-length")}
+SETS = {"pendulum-length": experts.random_expert_set("pendulum-length", steps=60)}
 
 
 class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
@@ -167,7 +154,7 @@ def test_a_cell_compares_the_final_window_of_its_score(tmp_path, no_plots):
 
 
 def test_a_choice_that_does_not_apply_to_an_env_has_no_cell(tmp_path, no_plots):
-    sets = {"cartpole-length": random_expert_set("cartpole-length", steps=200)}
+    sets = {"cartpole-length": experts.random_expert_set("cartpole-length", steps=200)}
     config = dataclasses.replace(TINY, episodes=2, final_window=2, scotil_exact_pool=True)
     study = studies.run_sensitivity(["cartpole-length"], ["default", "Pendulum-v1"], 2,
                                     executor=CountingExecutor(), results_dir=tmp_path,
@@ -181,7 +168,7 @@ def test_a_choice_that_does_not_apply_to_an_env_has_no_cell(tmp_path, no_plots):
     ({"settings": ["pendulum"]}, ValueError, "settings"),
     ({"seeds": 0}, ValueError, "seeds"),
     ({"results_dir": None}, TypeError, "results_dir"),
-    ({"expert_sets": {"pendulum-length": random_expert_set("cartpole-length", 5)}}, ValueError,
+    ({"expert_sets": {"pendulum-length": experts.random_expert_set("cartpole-length", 5)}}, ValueError,
      "expert_sets"),
 ])
 def test_run_sensitivity_refuses_bad_arguments_before_any_run(tmp_path, monkeypatch, kwargs, error, name):
@@ -251,7 +238,7 @@ def test_a_tiny_targets_study_reuses_the_figure_3_runs(tmp_path, no_plots, monke
 def test_make_animations_writes_the_experts_and_agents_gifs(tmp_path, monkeypatch):
     image = pytest.importorskip("PIL.Image", reason="Pillow (a matplotlib dependency) reads GIFs")
     pytest.importorskip("animations", reason="animations.py draws the GIFs")
-    short = {"pendulum-length": random_expert_set("pendulum-length", steps=6)}
+    short = {"pendulum-length": experts.random_expert_set("pendulum-length", steps=6)}
     monkeypatch.setattr(rp, "load_experts", lambda setting: short[setting])
     monkeypatch.setattr(experts, "load_experts", lambda setting, data_dir=None: short[setting])
     config = dataclasses.replace(TINY, episodes=1, final_window=1, moving_window=1,
