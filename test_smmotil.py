@@ -601,6 +601,7 @@ def test_eq1_rng_takes_what_default_rng_takes_and_a_seed_gives_the_same_numbers(
     for rng in (3, np.int64(3), np.random.SeedSequence(3), np.random.PCG64(3), np.random.default_rng(3)):
         assert np.array_equal(sample_directions(5, 4, rng), ref)
     assert sample_directions(5, 4, None).shape == (5, 4)
+    assert abs(sample_directions(1, 1, 0)[0, 0]) == 1.0  # the smallest sizes, K = d = 1
     demos = _ot_demos()
     assert np.array_equal(concatenate_and_subsample(demos, 9, 0), concatenate_and_subsample(demos, 9, _ot_rng(0)))
 
@@ -730,6 +731,13 @@ _SAID = [  # (equation, call, exception, what the message must show, what it mus
     ("sec3_1", lambda: concatenate_and_subsample([np.zeros((4, 3))], 2, 0, replace=1), TypeError, ["int 1"], []),
     ("sec3_3", lambda: cost_to_reward(np.array([0.1]), 10, transform=_LONG), ValueError, ["str"], [_LONG]),
     ("eq1", lambda: sample_directions(np.ones((20, 20)), 3, 0), TypeError, ["ndarray"], ["1."]),
+    ("eq1", lambda: sample_directions(3, 3, "seed"), TypeError, ["str 'seed'", "SeedSequence"], []),
+    ("eq2", lambda: w2_1d_costs(np.zeros((2, 2, 2)), np.zeros(2)), ValueError, ["(n,) or (K, n)", "(2, 2, 2)"], []),
+    ("eq2", lambda: w2_1d_costs(np.zeros(3), np.zeros((1, 3))), ValueError, ["(m,)", "(1, 3)"], []),
+    ("eq2", lambda: w2_1d_costs(np.zeros((2, 3)), np.zeros(3)), ValueError, ["(2, m)", "(3,)"], []),
+    ("sec3_3", lambda: cost_to_reward(np.array([0.1]), 10, alpha=0.0), ValueError, ["> 0", "0.0"], [">="]),
+    ("sec3_3", lambda: cost_to_reward(np.array([0.1]), 10, beta=-1.0), ValueError, [">= 0", "-1.0"], []),
+    ("sec3_3", lambda: cost_to_reward(np.array([0.1]), 10, alpha=True), TypeError, ["bool True"], []),
 ]
 
 
