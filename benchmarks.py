@@ -11,6 +11,7 @@ Rows and their targets
     DQN update (batch 32, 64-64)    ours vs PyTorch CPU, same net/loss/Adam    ratio >= 5
     greedy action                   ours vs PyTorch CPU                        ratio >= 2
     DQN update in float32           vs the same update in float64              ratio >= 1.3
+    subnormal flush                 update with Adam's flush on vs off         ratio >= 1.3
     sliced_w2_costs                 ours vs ot.sliced_wasserstein_distance     ratio >= 2
     sliced_mw2_costs (P = 5)        vs sliced_w2_costs                         ratio >= 1/3
     sliced_mw2_costs scaling        unequal lengths, n = 1e2 .. 1e5 atoms      <= 3 s, <= 1 GB at 1e5
@@ -41,9 +42,9 @@ from pathlib import Path
 
 import numpy as np
 
-import cli
 import dqn_numpy as dq
 import envs
+import cli
 import reproduce
 import smmotil
 
@@ -69,13 +70,17 @@ class Sizes:
     """Updates per timed DQN block (greedy actions: ten times as many)."""
     ot_calls: int = 50
     """Reward evaluations per timed block."""
+    subnormal_episodes: int = 150
+    """Pendulum episodes trained without flushing before timing the subnormal flush."""
     e2e_episodes: int = 300
     """Episodes of the end-to-end imitation run (Pendulum, as in the full reproduction)."""
 
 
-TINY = Sizes(repeats=1, env_steps=200, dqn_calls=20, ot_calls=2, e2e_episodes=2)
+TINY = Sizes(repeats=1, env_steps=200, dqn_calls=20, ot_calls=2, subnormal_episodes=2,
+             e2e_episodes=2)
 """Smoke-test sizes: structure only, the numbers mean nothing."""
-QUICK = Sizes(repeats=3, env_steps=5000, dqn_calls=500, ot_calls=10, e2e_episodes=60)
+QUICK = Sizes(repeats=3, env_steps=5000, dqn_calls=500, ot_calls=10, subnormal_episodes=60,
+              e2e_episodes=60)
 """`--quick`: a rough look in a few seconds."""
 
 
@@ -262,8 +267,8 @@ def _torch_peer(agent):
 
 
 def bench_dqn(sizes):
-    """Rows for one update and one greedy action, and for the speed trick of dqn_numpy
-    (DQNConfig.dtype float32)."""
+    """Rows for one update and one greedy action, and for the two speed tricks of dqn_numpy
+    (DQNConfig.dtype float32 and Adam's subnormal flush)."""
     cfg = dq.DQNConfig()
     agent = _filled_agent(cfg)
     obs = np.array([0.01, -0.2, 0.03, 0.1])
@@ -290,7 +295,31 @@ def bench_dqn(sizes):
     o, p = paired_median_us(_filled_agent(cfg).update, wide.update, sizes.repeats, n)
     rows.append(_row("DQN update in float32 (peer: the same in float64)", o, p, "ratio >= 1.3",
                      p / o >= 1.3, "DQNConfig.dtype"))
+    # the subnormal flush (dqn_numpy.Adam.step): Adam state left to decay into subnormals
+    # without it, then timed from that state with and without the flush
+    _, sub_agent = dq.train(envs.Pendulum(), dataclasses.replace(
+        cfg, flush_every=0, keep_best=False, eval_every=0), sizes.subnormal_episodes)
+    moments = np.concatenate([sub_agent.optim.m, sub_agent.optim.v])
+    n_sub = int(((moments != 0) & (np.abs(moments) < np.finfo(moments.dtype).tiny)).sum())
+    off, on = _clone(sub_agent), _clone(sub_agent)
+    for moment in (on.optim.m, on.optim.v):        # the flush, once, then every flush_every
+        moment[np.abs(moment) < cfg.flush_threshold] = 0.0
+    on.optim.flush_every = cfg.flush_every
+    o, p = paired_median_us(on.update, off.update, sizes.repeats, max(1, n // 4))
+    rows.append(_row("subnormal flush of Adam moments (peer: no flush)", o, p,
+                     "ratio >= 1.3", p / o >= 1.3,
+                     f"{n_sub} subnormal moments of {moments.size} after "
+                     f"{sizes.subnormal_episodes} unflushed Pendulum episodes"))
     return rows
+
+
+def _clone(agent):
+    """An independent copy of ``agent``: weights, Adam state and replay contents."""
+    twin = dq.DQNAgent(agent.obs_dim, agent.n_actions, agent.config)
+    twin.online.params[...], twin.target.params[...] = agent.online.params, agent.target.params
+    twin.optim.m[...], twin.optim.v[...], twin.optim.t = agent.optim.m, agent.optim.v, agent.optim.t
+    twin.buffer.add(*agent.buffer.stored().values())
+    return twin
 
 
 # ---------------------------------------------------------------------------------------

@@ -82,6 +82,10 @@ class DQNConfig:
     """Adam second-moment decay β2 [9]."""
     adam_eps: float = 1e-8
     """Adam ε in the denominator [9]."""
+    flush_every: int = 50
+    """Adam steps between flushes of tiny moments (0: never); see Adam.step."""
+    flush_threshold: float = 1e-30
+    """Moments below it in magnitude are flushed to 0 (a step moves by ≤ lr·threshold/ε)."""
     eval_every: int = 10
     """Episodes between greedy evaluations in train (0: none, and no keep-best)."""
     eval_episodes: int = 10
@@ -100,7 +104,7 @@ class MLP:
 
     Layer l: z_l = W_l h_{l−1} + b_l, h_l = relu(z_l), the last layer linear. A batch is a
     stack of rows, so ``W[l]`` holds W_lᵀ (n_{l−1}, n_l) and the code reads z = h @ W + b;
-    ``b[l]`` (n_l,), and ``dW[l]``, ``db[l]`` their gradients. ``sizes`` =
+    ``b[l]`` (n_l,); views into ``params``, ``dW[l]``, ``db[l]`` into ``grad``. ``sizes`` =
     (n_0, ..., n_L); ``rng`` draws W_l, b_l from U(±1/√n_{l−1}) (PyTorch's nn.Linear).
     >>> net = MLP((3, 5, 2), np.random.default_rng(0))
     >>> net.params.size, net.forward(np.zeros((4, 3))).shape
@@ -113,8 +117,10 @@ class MLP:
         n = sum(i * o + o for i, o in shapes)
         self.params = np.empty(n, dtype)                         # [W_1, b_1, W_2, b_2, ...]
         self.grad = np.zeros(n, dtype)                           # the same layout
-        self.W, self.b = [], []                                  # views into params
-        self.dW, self.db = [], []                                # views into grad
+        self.W = []
+        self.b = []
+        self.dW = []
+        self.db = []
         k = 0
         for i, o in shapes:
             self.W.append(self.params[k:k + i * o].reshape(i, o))
@@ -157,12 +163,17 @@ class Adam:
     array([0.9, 1.1])
     """
 
-    def __init__(self, params, lr=1e-3, beta1=0.9, beta2=0.999, eps=1e-8):
+    def __init__(self, params, lr=1e-3, beta1=0.9, beta2=0.999, eps=1e-8, flush_every=0,
+                 flush_threshold=1e-30):
         self.params = params
         self.lr = lr
-        self.beta1, self.beta2 = beta1, beta2
+        self.beta1 = beta1
+        self.beta2 = beta2
         self.eps = eps
-        self.m, self.v = np.zeros_like(params), np.zeros_like(params)   # m_0 = v_0 = 0
+        self.flush_every = flush_every
+        self.flush_threshold = flush_threshold
+        self.m = np.zeros_like(params)                    # m_0 = 0
+        self.v = np.zeros_like(params)                    # v_0 = 0
         self.t = 0
 
     def step(self, grad):
@@ -175,6 +186,11 @@ class Adam:
         m_hat = self.m / (1.0 - self.beta1 ** self.t)     # bias corrections (m_0 = v_0 = 0)
         v_hat = self.v / (1.0 - self.beta2 ** self.t)
         self.params -= self.lr * m_hat / (np.sqrt(v_hat) + self.eps)
+        # SPEED (subnormal flush): a dead unit's moments decay into subnormal floats, ~100x
+        # slower on x86, and m stays there (β1·m rounds to m); zeroing moves θ ≤ lr·thr/ε.
+        if self.flush_every and self.t % self.flush_every == 0:
+            for moment in (self.m, self.v):
+                moment[np.abs(moment) < self.flush_threshold] = 0.0
 
 
 class ReplayBuffer:
@@ -190,7 +206,8 @@ class ReplayBuffer:
     def __init__(self, capacity, obs_dim, rng, dtype=np.float64):
         self.capacity = capacity
         self.rng = rng
-        self.size, self.pos = 0, 0                        # filled slots, slot written next
+        self.size = 0                                     # filled slots
+        self.pos = 0                                      # slot written next
         self.obs = np.zeros((capacity, obs_dim), dtype)
         self.action = np.zeros(capacity, dtype=np.int64)
         self.reward = np.zeros(capacity, dtype)
@@ -248,13 +265,14 @@ class DQNAgent:
         self.config = config
         children = np.random.SeedSequence(config.seed).spawn(len(_STREAMS))
         self.rngs = {name: np.random.default_rng(c) for name, c in zip(_STREAMS, children)}
+        self.explore_rng = self.rngs["explore"]
         sizes = (self.obs_dim, *config.hidden, self.n_actions)
         dtype = np.dtype(config.dtype)
         self.online = MLP(sizes, self.rngs["init"], dtype)
         self.target = MLP(sizes, self.rngs["init"], dtype)
         self.sync_target()                       # Q⁻ = Q: the target's own draws are dropped
         self.optim = Adam(self.online.params, config.lr, config.adam_beta1, config.adam_beta2,
-                          config.adam_eps)
+                          config.adam_eps, config.flush_every, config.flush_threshold)
         self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, self.rngs["replay"], dtype)
         self.n_updates = 0
 
@@ -275,8 +293,8 @@ class DQNAgent:
 
     def act(self, obs, epsilon):
         """ε-greedy: a uniformly random action with probability ``epsilon``, else greedy."""
-        if self.rngs["explore"].random() < epsilon:
-            return int(self.rngs["explore"].integers(self.n_actions))
+        if self.explore_rng.random() < epsilon:
+            return int(self.explore_rng.integers(self.n_actions))
         return self.greedy_action(obs)
 
     def update(self):
@@ -319,9 +337,12 @@ class DQNAgent:
         return float(np.mean(c * (delta - 0.5 * c))), self.online.backward(dq)
 
     def save(self, path):
-        """Write the weights and the config to an .npz archive (no pickle); return its path:
-        ``path`` (str or os.PathLike) with ".npz" added unless it ends so, as ``numpy.savez``
-        does. `load` applies the same rule: ``save("x")`` and ``load("x")`` both mean x.npz."""
+        """Write the weights and the config to an .npz archive (no pickle); return its path.
+
+        ``path`` (str or os.PathLike) gets the suffix ".npz" unless it ends with it, as
+        ``numpy.savez`` does; `load` applies the same rule, so ``save("x")`` and
+        ``load("x")`` both mean x.npz.
+        """
         path = _npz_path(path)
         np.savez(path, online=self.online.params, target=self.target.params, obs_dim=self.obs_dim,
                  n_actions=self.n_actions, config=json.dumps(dataclasses.asdict(self.config)))
@@ -349,9 +370,10 @@ def env_dims(env, name="env"):
         raise TypeError(f"{name} must have obs_dim and n_actions, or Gymnasium spaces with a "
                         f"1-D observation space, got {env!r}")
     space = getattr(env, "action_space", None)
-    if not hasattr(space, "n"):    # the DQN picks one of n actions
-        raise TypeError(f"{name} must have a Discrete action space, got {space!r}: continuous "
-                        f"actions (a Box) need discretising, as envs.Pendulum does its torques")
+    if not hasattr(space, "n"):
+        raise TypeError(f"{name} must have a Discrete action space (the DQN picks one of n "
+                        f"actions), got {space!r}: continuous actions (a Box) must be "
+                        f"discretised first, as envs.Pendulum does with its torques")
     return int(shape[0]), int(space.n)
 
 
@@ -363,7 +385,8 @@ def rollout(env, policy, seed, max_steps=None):
     if max_steps is not None:
         _check_int("max_steps", max_steps, 1)
     obs, _ = env.reset(seed=seed)
-    total, states = 0.0, []
+    total = 0.0
+    states = []
     while max_steps is None or len(states) < max_steps:
         obs, r, terminated, truncated, _ = env.step(policy(obs))   # advance the observation
         total += float(r)
@@ -386,19 +409,20 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     """Train a DQN on ``env``: the learner of paper Sec. 3.3, rewards fixed at episode end.
 
     Each step takes an ε-greedy action and, once ``learning_starts`` transitions are
-    stored, updates every ``train_every`` steps. Every episode, in training and evaluation,
-    stops after ``config.max_steps`` steps (default 200) unless the env ends it first, also
-    where the env's own limit is longer (CartPole-v1: 500); that stop is a truncation. At an
-    episode's end its rewards are fixed, the env's or ``reward_fn(next_observations, rng)``
-    ((n, obs_dim) states s_1..s_n -> (n,) real; ``rng``, a Generator, for the reward's own
-    draws such as directions), scaled by ``reward_scale`` and stored in replay. Every
-    ``eval_every`` episodes and at the last, the greedy policy plays ``eval_episodes``
+    stored, updates every ``train_every`` steps. Every episode, in training and in
+    evaluation, stops after ``config.max_steps`` steps (200 by default) if the env has not
+    ended it, also where the env's own limit is longer (CartPole-v1: 500); that stop is a
+    truncation. At an episode's end its rewards are fixed, the env's or
+    ``reward_fn(next_observations, rng)`` ((n, obs_dim) states s_1..s_n -> (n,) real; ``rng``
+    a Generator for the reward's own randomness, such as directions), scaled by
+    ``reward_scale`` and stored in replay: env and imitation rewards share one code path.
+    Every ``eval_every`` episodes and at the last, the greedy policy plays ``eval_episodes``
     episodes of ``eval_env`` (default ``env``) from fixed start states, scored by the mean
-    true return, or the mean imitation return with ``reward_fn`` (no true reward reaches an
-    imitator); ``keep_best`` returns the best-scoring weights. Streams (DQNAgent): resets
-    from "env_reset", start states from "eval"; ``rng`` is "reward" in training and
-    "eval_reward", re-seeded at each evaluation, in scoring: evaluating never changes what
-    the agent trains on, and every checkpoint is scored with the same draws.
+    true return, or the mean imitation return with ``reward_fn`` (no true reward reaches
+    an imitator); ``keep_best`` returns the best-scoring weights. Streams (DQNAgent): env
+    resets from "env_reset", start states from "eval"; ``rng`` is "reward" in training and,
+    in scoring, "eval_reward" re-seeded at each evaluation, so evaluating never changes what
+    the agent trains on and every checkpoint is scored with the same draws.
 
     Returns (history, agent). history: per episode "return" (true), "imitation_return"
     (of reward_fn; NaN without), "length", "loss" (mean TD loss; NaN if no update),
@@ -408,12 +432,13 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     config = DQNConfig() if config is None else config     # DQNAgent checks its type
     episodes = _check_int("episodes", episodes, 1)
     _check_reward_fn(reward_fn)
-    obs_dim, n_actions = env_dims(env)
+    dims = env_dims(env)
     eval_env = env if eval_env is None else eval_env
-    if env_dims(eval_env, "eval_env") != (obs_dim, n_actions):
-        raise ValueError(f"eval_env must have env's (obs_dim, n_actions) = {(obs_dim, n_actions)},"
-                         f" got {env_dims(eval_env)}")
-    agent = DQNAgent(obs_dim, n_actions, config)
+    if env_dims(eval_env, "eval_env") != dims:
+        raise ValueError(f"eval_env must have the (obs_dim, n_actions) of env, {dims}, "
+                         f"got {env_dims(eval_env, 'eval_env')}")
+    obs_dim = dims[0]
+    agent = DQNAgent(obs_dim, dims[1], config)
     rngs = agent.rngs
     T = config.max_steps
     # the same start states and reward draws at every evaluation: checkpoints compete alike
@@ -427,7 +452,8 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     hist["epsilon"] = np.array([epsilon_at(ep, config) for ep in range(episodes)])
     evals = []                                           # (episode, mean return, score)
     best_score = -math.inf
-    best_params, best_episode = None, episodes
+    best_params = None
+    best_episode = episodes
     steps = 0
     for ep in range(episodes):
         obs, _ = env.reset(seed=int(rngs["env_reset"].integers(2**31 - 1)))
@@ -454,12 +480,12 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
         # only a termination stops the bootstrap; a truncation (env's or max_steps) does not
         term = (np.arange(n) == n - 1) & terminated      # True at most at the last step
         agent.buffer.add(states[:n], actions[:n], config.reward_scale * rewards, s_next, term)
-        hist["return"][ep], hist["length"][ep] = env_rewards[:n].sum(), n
+        hist["return"][ep] = env_rewards[:n].sum()
+        hist["length"][ep] = n
         hist["loss"][ep] = np.mean(losses) if losses else np.nan
         if config.eval_every and ((ep + 1) % config.eval_every == 0 or ep == episodes - 1):
             runs = [rollout(eval_env, agent.greedy_action, s, T) for s in eval_seeds]
-            mean_return = np.mean([g for _, g in runs])
-            score = mean_return
+            score = mean_return = np.mean([g for _, g in runs])
             if reward_fn is not None:
                 score_rng = np.random.default_rng(score_seed)
                 score = np.mean([_check_rewards(reward_fn(x, score_rng), len(x)).sum()
@@ -467,7 +493,8 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
             evals.append((ep + 1, mean_return, score))
             if score >= best_score:                      # ties: the later, longer-trained
                 best_score = score
-                best_params, best_episode = agent.online.params.copy(), ep + 1
+                best_params = agent.online.params.copy()
+                best_episode = ep + 1
     if config.keep_best and best_params is not None:
         agent.online.params[...] = best_params
         agent.sync_target()
@@ -526,11 +553,12 @@ def _check_real(name, value, interval):
 def _check_reward_fn(reward_fn):
     if reward_fn is None:
         return
-    try:                                                 # a non-callable has no signature
+    if not callable(reward_fn):
+        raise TypeError(f"reward_fn must be callable or None, got {reward_fn!r}")
+    try:
         inspect.signature(reward_fn).bind(None, None)
     except TypeError:
-        raise TypeError(f"reward_fn must be None or a callable taking (next_observations, rng), "
-                        f"got {reward_fn!r}") from None
+        raise TypeError(f"reward_fn must take (next_observations, rng), got {reward_fn!r}") from None
 
 
 def _check_obs(name, obs, obs_dim):

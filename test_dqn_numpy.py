@@ -173,6 +173,30 @@ def test_adam_minimises_an_ill_conditioned_quadratic():
     assert np.max(np.abs(p - c)) < 1e-3
 
 
+def test_subnormal_flush_zeroes_only_tiny_moments_every_flush_every_steps():
+    p = np.zeros(4)
+    opt = dq.Adam(p, lr=1e-3, beta1=0.5, beta2=0.5, flush_every=2)   # threshold 1e-30
+    opt.m[:] = [5e-320, -1e-31, 1e-20, 4e-30]
+    opt.v[:] = [5e-320, 1e-31, 1e-20, 4e-30]
+    opt.step(np.zeros(4))
+    assert opt.m[0] > 0 and opt.m[1] < 0                # step 1: no flush yet
+    opt.step(np.zeros(4))
+    assert opt.m.tolist() == [0.0, 0.0, 0.25e-20, 1e-30] == opt.v.tolist()   # 1e-30 stays
+
+
+def test_unflushed_moment_of_a_dead_unit_sticks_in_the_subnormals():
+    p = np.zeros(1)
+    opt = dq.Adam(p, lr=1e-3)                          # default: no flush
+    opt.step(np.ones(1))
+    for _ in range(8000):                              # gradient exactly 0 afterwards
+        opt.step(np.zeros(1))
+    stuck = opt.m[0]
+    assert 0.0 < stuck < np.finfo(float).tiny          # subnormal, not 0
+    for _ in range(1000):
+        opt.step(np.zeros(1))
+    assert opt.m[0] == stuck                           # β1 · m rounds back to m: it never leaves
+
+
 def test_replay_wraps_around_and_keeps_the_newest():
     buf = dq.ReplayBuffer(5, 2, np.random.default_rng(0))
     for start in (0, 3, 6):                            # 9 transitions into 5 slots
@@ -322,7 +346,7 @@ def test_agent_streams_are_spawned_once_from_the_seed():
     first = [rng.integers(2**62) for rng in a.rngs.values()]
     assert len(set(first)) == len(first)               # independent streams
     assert first == [rng.integers(2**62) for rng in b.rngs.values()]
-    assert a.buffer.rng is a.rngs["replay"]
+    assert a.explore_rng is a.rngs["explore"] and a.buffer.rng is a.rngs["replay"]
 
 
 def test_updates_start_after_learning_starts_and_follow_train_every():
@@ -432,6 +456,14 @@ def test_load_refuses_an_archive_with_pickled_objects(tmp_path):
     np.savez(path, **{**arrays, "obs_dim": np.array([2], dtype=object)})   # needs a pickle
     with pytest.raises(ValueError, match="allow_pickle"):
         dq.DQNAgent.load(path)
+
+
+def test_agent_flushes_adam_moments_every_flush_every_updates():
+    agent = _dqn_filled_agent(dq.DQNConfig(flush_every=2, flush_threshold=1.0))
+    agent.update()
+    assert np.count_nonzero(agent.optim.m) > 1000
+    agent.update()
+    assert not agent.optim.m.any() and not agent.optim.v.any()
 
 
 def test_keep_best_returns_the_weights_of_the_best_evaluation():
