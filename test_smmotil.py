@@ -456,6 +456,7 @@ def test_sec3_3_cost_to_reward_defaults_are_documented_constants():
 
 def test_sec3_3_cost_to_reward_beta_zero_is_constant_control():
     assert np.array_equal(cost_to_reward(np.array([0.0, 3.0]), n=10, beta=0.0), np.array([1.0, 1.0]))
+    assert np.array_equal(cost_to_reward(np.array([0.5]), n=1, transform="negative"), [-0.5])  # one atom
 
 
 def test_sec3_3_standardizer_gives_zero_mean_unit_std_on_pooled_experts():
@@ -731,6 +732,7 @@ _SAID = [  # (equation, call, exception, what the message must show, what it mus
     ("sec3_1", lambda: concatenate_and_subsample([np.zeros((4, 3))], 2, 0, replace=1), TypeError, ["int 1"], []),
     ("sec3_3", lambda: cost_to_reward(np.array([0.1]), 10, transform=_LONG), ValueError, ["str"], [_LONG]),
     ("eq1", lambda: sample_directions(np.ones((20, 20)), 3, 0), TypeError, ["ndarray"], ["1."]),
+    ("eq1", lambda: sample_directions(np.ones((2, 2)), 3, 0), TypeError, ["ndarray"], ["1."]),  # short, 2 lines
     ("eq1", lambda: sample_directions(3, 3, "seed"), TypeError, ["str 'seed'", "SeedSequence"], []),
     ("eq2", lambda: w2_1d_costs(np.zeros((2, 2, 2)), np.zeros(2)), ValueError, ["(n,) or (K, n)", "(2, 2, 2)"], []),
     ("eq2", lambda: w2_1d_costs(np.zeros(3), np.zeros((1, 3))), ValueError, ["(m,)", "(1, 3)"], []),
