@@ -1,12 +1,13 @@
 """The figures: Figure 3 of the paper, the sensitivity forest plot, the targets scatter.
 
 Each function takes the JSON-ready dict that reproduce.py or studies.py saved (so a figure
-can be redrawn from `figures/*.json` without rerunning anything) and returns a matplotlib
-Figure; given a folder, it also writes the PNG there atomically.
+can be redrawn from `figures/*.json` without rerunning anything; `load_saved` reads one)
+and returns a matplotlib Figure; given a folder, it also writes the PNG there atomically.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,28 @@ STYLE = {"smmotil": ("SMMOTIL", "C0", "-"), "scotil": ("SCOTIL", "C1", "-"),
          "true_reward": ("DQN on true reward, scale 1 (extra)", "0.45", "--"),
          "constant": ("constant reward", "C2", "-"), "random": ("random policy", "C7", "-")}
 """Label, colour and line style of each run kind."""
+
+
+def load_saved(path, command, code_files=()):
+    """A JSON that a command saved (e.g. figures/summary.json), or ValueError naming the
+    file and the command that recreates it when it is missing or damaged. Prints a note
+    when any of `code_files` differs from the code the JSON records it was made with."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path} is missing: recreate it with `{command}`") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path} is damaged ({type(err).__name__}: {err}); recreate it "
+                         f"with `{command}`") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} is damaged (not a JSON object); recreate it with `{command}`")
+    today = sweep.source_digests(code_files)
+    changed = sorted(k for k, v in data.get("code", {}).items() if today.get(k, v) != v)
+    if changed:
+        print(f"note: {path.name} was computed with other code ({', '.join(changed)} changed "
+              f"since); `{command}` recomputes it with today's code")
+    return data
 
 
 def save_figure(fig, path):

@@ -1,12 +1,37 @@
 """Tests of figures.py: each plot draws what its saved dict holds and writes its PNG
-atomically (drawing is slow, so these tests are marked slow)."""
+atomically (drawing is slow, so those tests are marked slow); `load_saved`'s messages."""
+
+import json
 
 import numpy as np
 import pytest
 
 import figures
 
-pytestmark = pytest.mark.slow
+slow = pytest.mark.slow
+
+
+@pytest.mark.parametrize("content", [None, "", "{not json", "[1, 2]", b"\xff\xfe"])
+def test_a_missing_or_damaged_json_names_the_file_and_the_command(tmp_path, content):
+    path = tmp_path / "summary.json"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text(content)
+    with pytest.raises(ValueError, match=r"summary\.json.*python reproduce\.py --x"):
+        figures.load_saved(path, "python reproduce.py --x")
+
+
+def test_a_json_of_other_code_is_loaded_with_a_note_naming_the_changed_file(tmp_path, capsys):
+    code = tmp_path / "mod.py"
+    code.write_text("x = 1\n")
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps({"code": figures.sweep.source_digests([code]), "n": 3}))
+    assert figures.load_saved(path, "cmd", [code])["n"] == 3
+    assert capsys.readouterr().out == ""
+    code.write_text("x = 2\n")
+    assert figures.load_saved(path, "cmd", [code])["n"] == 3
+    assert "mod.py changed" in capsys.readouterr().out
 
 
 def _summary(settings=("pendulum-length", "cartpole-length", "cartpole-mass")):
@@ -16,6 +41,7 @@ def _summary(settings=("pendulum-length", "cartpole-length", "cartpole-mass")):
             "settings": {s: {"env": "Pendulum", "methods": methods} for s in settings}}
 
 
+@slow
 def test_figure3_draws_each_run_kind_of_each_panel_and_writes_each_png(tmp_path):
     fig = figures.plot_figure3(_summary(), tmp_path)
     axes = [ax for ax in fig.axes if ax.get_visible()]
@@ -33,12 +59,14 @@ def test_figure3_draws_each_run_kind_of_each_panel_and_writes_each_png(tmp_path)
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@slow
 def test_figure3_without_a_folder_writes_nothing(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     fig = figures.plot_figure3(_summary(("pendulum-length",)))
     assert len(fig.axes) == 1 and not list(tmp_path.iterdir())
 
 
+@slow
 def test_the_sensitivity_forest_plot_marks_the_significant_cells(tmp_path):
     cells = {"pendulum-length": {"default": {"difference": 2.0, "ci_low": 1.0, "ci_high": 3.0},
                                  "beta=5": {"difference": 0.0, "ci_low": -1.0, "ci_high": 1.0}},
@@ -52,6 +80,7 @@ def test_the_sensitivity_forest_plot_marks_the_significant_cells(tmp_path):
     assert (tmp_path / "sensitivity.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@slow
 def test_the_targets_scatter_has_a_point_per_run(tmp_path):
     runs = {"scotil": {"to_mixture": [0.1, 0.2], "to_barycenter": [0.3, 0.4]},
             "smmotil": {"to_mixture": [0.5, 0.6, 0.7], "to_barycenter": [0.1, 0.2, 0.3]}}
@@ -62,6 +91,7 @@ def test_the_targets_scatter_has_a_point_per_run(tmp_path):
     assert (tmp_path / "targets.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@slow
 def test_a_failed_figure_write_leaves_no_temporary(tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 
