@@ -190,6 +190,15 @@ def test_the_pooled_demonstrations_are_at_distance_zero_from_their_mixture():
     assert d["mixture"] < 1e-12 and d["barycenter"] > 1e-4
 
 
+def test_the_barycenter_of_identical_experts_is_their_mixture():
+    rng = np.random.default_rng(1)
+    demo = rng.normal(size=(40, 3))
+    agent = rng.normal(0.5, 1.0, size=(40, 3))
+    d = studies.target_distances(agent, [demo, demo.copy(), demo.copy()], rng, draws=4)
+    assert d["mixture"] > 0.1
+    assert d["barycenter"] == pytest.approx(d["mixture"], rel=1e-12)
+
+
 def test_target_distances_are_the_mean_over_draws_of_the_sliced_costs():
     demos = [np.random.default_rng(i).normal(i, 1.0, size=(20, 2)) for i in range(3)]
     states = np.random.default_rng(9).normal(size=(30, 2))
