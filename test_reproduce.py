@@ -86,11 +86,25 @@ def test_tiny_experiment_saves_every_run_and_the_summary(tmp_path, pendulum_sets
     assert on_disk["config"]["episodes"] == 3.0
     assert plots == [tmp_path] and not list(tmp_path.glob("*.tmp"))
     entry = summary["settings"]["pendulum-length"]
+    assert entry["env"] == "Pendulum"
     saved = [np.load(p)["return"] for p in sorted(tmp_path.glob("pendulum-length__scotil__*.npz"))]
     assert entry["methods"]["scotil"]["whole_run_mean"] == pytest.approx(
         np.mean([np.mean(r) for r in saved]), rel=1e-12)
     assert entry["methods"]["scotil"]["final_mean"] == pytest.approx(
         np.mean([np.mean(r[-2:]) for r in saved]), rel=1e-12)
+
+
+def test_an_imitation_run_saves_its_final_agents_greedy_episodes_from_the_fixed_starts(
+        pendulum_sets):
+    spec = rp.run_spec("pendulum-length", "smmotil", 0, TINY, pendulum_sets["pendulum-length"])
+    demos = pendulum_sets["pendulum-length"].states
+    saved = rp.run_task(spec, demos)
+    _, agent = rp.run(spec, demos)                   # the same run again: the same agent
+    env = rp._make_env("Pendulum", spec["params"], "v0")
+    episodes = [dq.rollout(env, agent.greedy_action, s)[0] for s in rp.GREEDY_SEEDS]
+    assert saved["greedy_lengths"].tolist() == [len(e) for e in episodes] == [200] * 3
+    assert np.array_equal(saved["greedy_states"], np.concatenate(episodes))
+    assert saved["return"].dtype == np.float64 and saved["length"].dtype == np.int64
 
 
 def test_the_figures_and_summary_go_to_figures_dir_too(tmp_path, pendulum_sets, plots):
@@ -415,13 +429,6 @@ def test_run_task_saves_the_arrays_make_task_declares(tmp_path, pendulum_sets):
             {"name": task.name, "spec": task.spec, "code": task.code}))))
         assert sweep.load_result(path, task)[1] is None, method
     assert out["length"].dtype == np.int64 and out["return"].shape == (3,)
-
-
-def test_an_imitation_run_records_the_greedy_episodes_of_its_final_agent(pendulum_sets):
-    demos = pendulum_sets["pendulum-length"]
-    out = rp.run_task(rp.run_spec("pendulum-length", "scotil", 0, TINY, demos), demos.states)
-    assert out["greedy_lengths"].tolist() == [200] * len(rp.GREEDY_SEEDS)
-    assert out["greedy_states"].shape == (600, 3)
 
 
 def test_matched_true_reward_control_on_cartpole_is_the_constant_control_exactly():
