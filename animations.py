@@ -3,26 +3,15 @@
 Each panel is drawn by ``envs.Pendulum.draw`` or ``envs.CartPole.draw``, the drawing that
 ``env.render()`` returns as a frame, so an animation and a rendered frame show the same
 system. Written with matplotlib's animation module and its Pillow writer (Pillow comes with
-matplotlib). Test: ``python -m pytest test_envs.py``.
+matplotlib). Test: ``pytest test_animations.py``.
 """
 
-import numbers
 import os
 from pathlib import Path
 
 import numpy as np
 
 import envs
-
-
-def _check_int(name, value, minimum):
-    """Return ``int(value)`` after checking it is an integer >= ``minimum`` (bools refused)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer >= {minimum}, "
-                        f"got {value!r} of type {type(value).__name__}")
-    if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def animate(trajectories, env_name, lengths, titles, path, fps=20, stride=2):
@@ -64,7 +53,8 @@ def animate(trajectories, env_name, lengths, titles, path, fps=20, stride=2):
         if traj.ndim != 2 or traj.shape[0] < 1 or traj.shape[1] != systems[i].obs_dim:
             raise ValueError(f"trajectories[{i}] must have shape (T, {systems[i].obs_dim}) "
                              f"with T >= 1, got shape {traj.shape}")
-    fps, stride = _check_int("fps", fps, 1), _check_int("stride", stride, 1)
+    fps = envs._check_int("fps", fps, 1)     # the envs' integer check, shared
+    stride = envs._check_int("stride", stride, 1)
     n_frames = max(-(-len(traj) // stride) for traj in trajectories)   # ceil(T / stride)
 
     fig = Figure(figsize=(1.9 * len(systems), 2.1), dpi=60, layout="constrained")
