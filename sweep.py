@@ -396,21 +396,37 @@ class Interrupted(KeyboardInterrupt):
 
 
 def _signum(err):
-    """The signal behind a KeyboardInterrupt: the one `_first_signal` recorded, else SIGINT."""
+    """The signal behind a stop: the one `_first_signal` recorded, else SIGINT."""
     if isinstance(err, Interrupted):
         return err.signum
+    if _STOP["signum"] is not None:
+        return _STOP["signum"]
     return err.args[0] if err.args and isinstance(err.args[0], int) else signal.SIGINT
+
+
+_STOP = {"signum": None}
+"""The first stop signal this process received (None before): set by `_first_signal`."""
 
 
 def _first_signal(signum, frame):
     """SIGINT/SIGTERM handler: raise KeyboardInterrupt(signum) once; any further signal
-    exits at once with 128 + signum, without running Python code that could print."""
+    exits at once with 128 + signum, without running Python code that could print.
+
+    From then on the process is ending, so an error in a background thread is not printed:
+    CPython's process pool, whose workers a group signal has killed, may find a future that
+    this process has just cancelled and raise InvalidStateError in its manager thread."""
     def exit_now(second, _frame):
         os._exit(128 + second)
 
     for s in _STOP_SIGNALS:
         signal.signal(s, exit_now)
+    _STOP["signum"] = signum
+    threading.excepthook = _quiet_thread
     raise KeyboardInterrupt(signum)
+
+
+def _quiet_thread(args):
+    """threading.excepthook once the process is stopping: print nothing."""
 
 
 @contextlib.contextmanager
@@ -418,14 +434,22 @@ def interruptible():
     """The whole command's one stop path: inside, SIGINT and SIGTERM raise `Interrupted`
     (from any phase: checks, runs, summary, figures), a second signal exits at once.
 
-    The caller prints the message and exits with `exit_code`. Used in the main thread of
-    a command; the handlers stay installed after a stop, since the process is ending.
+    Once a stop signal has come, any exception that ends the block is that stop: a
+    KeyboardInterrupt raised inside a C extension's import, for example, reaches Python as
+    "ImportError: initialization failed". The caller prints the message and exits with
+    `exit_code`. Used in the main thread of a command; the handlers stay installed after a
+    stop, since the process is ending.
     """
+    _STOP["signum"] = None  # a new command (tests run several in one process)
+    if threading.excepthook is _quiet_thread:
+        threading.excepthook = threading.__excepthook__
     previous = {s: signal.signal(s, _first_signal) for s in _STOP_SIGNALS}
     stopped = False
     try:
         yield
-    except KeyboardInterrupt as err:
+    except BaseException as err:
+        if not isinstance(err, KeyboardInterrupt) and _STOP["signum"] is None:
+            raise
         stopped = True
         if isinstance(err, Interrupted):
             raise

@@ -345,6 +345,38 @@ def test_a_signal_inside_interruptible_raises_interrupted_with_that_signal(signu
     assert "nothing was half-written" in str(info.value)
 
 
+def test_an_error_that_a_stop_turned_into_another_exception_is_still_the_stop(restore_handlers):
+    # a KeyboardInterrupt inside a C extension's import reaches Python as ImportError
+    with pytest.raises(sweep.Interrupted) as info:
+        with sweep.interruptible():
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                for _ in range(1000):
+                    pass
+            except KeyboardInterrupt:
+                raise ImportError("initialization failed")
+    assert info.value.exit_code == 143
+    with pytest.raises(ImportError):  # without a stop, an error is that error
+        with sweep.interruptible():
+            raise ImportError("initialization failed")
+
+
+def test_after_a_stop_a_background_thread_error_prints_nothing(restore_handlers, capsys):
+    import threading
+
+    with pytest.raises(sweep.Interrupted):
+        with sweep.interruptible():
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):
+                pass
+    worker = threading.Thread(target=lambda: 1 / 0)
+    worker.start()
+    worker.join()
+    assert "Traceback" not in capsys.readouterr().err
+    with sweep.interruptible():  # the next command prints thread errors again
+        assert threading.excepthook is threading.__excepthook__
+
+
 def test_interruptible_restores_the_handlers_when_nothing_stopped_it(restore_handlers):
     before = signal.getsignal(signal.SIGTERM)
     with sweep.interruptible():
