@@ -434,9 +434,10 @@ def interruptible():
     """The whole command's one stop path: inside, SIGINT and SIGTERM raise `Interrupted`
     (from any phase: checks, runs, summary, figures), a second signal exits at once.
 
-    Once a stop signal has come, any exception that ends the block is that stop: a
-    KeyboardInterrupt raised inside a C extension's import, for example, reaches Python as
-    "ImportError: initialization failed". The caller prints the message and exits with
+    Once a stop signal has come, any exception that ends the block is that stop (a
+    KeyboardInterrupt raised inside a C extension's import reaches Python as "ImportError:
+    initialization failed"), and so is a normal end (a library may catch the error and
+    warn, as matplotlib does for its 3D toolkit). The caller prints the message and exits with
     `exit_code`. Used in the main thread of a command; the handlers stay installed after a
     stop, since the process is ending.
     """
@@ -447,6 +448,8 @@ def interruptible():
     stopped = False
     try:
         yield
+        if _STOP["signum"] is not None:  # a library swallowed the stop (e.g. as a warning)
+            raise KeyboardInterrupt(_STOP["signum"])
     except BaseException as err:
         if not isinstance(err, KeyboardInterrupt) and _STOP["signum"] is None:
             raise

@@ -356,6 +356,14 @@ def test_an_error_that_a_stop_turned_into_another_exception_is_still_the_stop(re
             except KeyboardInterrupt:
                 raise ImportError("initialization failed")
     assert info.value.exit_code == 143
+    with pytest.raises(sweep.Interrupted):  # a stop that library code swallowed
+        with sweep.interruptible():
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(1000):
+                    pass
+            except KeyboardInterrupt:
+                pass
     with pytest.raises(ImportError):  # without a stop, an error is that error
         with sweep.interruptible():
             raise ImportError("initialization failed")
