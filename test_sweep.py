@@ -326,6 +326,13 @@ def test_interrupted_names_the_signal_and_has_the_shells_exit_code(signum, code)
     assert isinstance(stop, KeyboardInterrupt)
 
 
+def signal_self(signum):
+    """Send `signum` to this process and give its handler a chance to run (between bytecodes)."""
+    os.kill(os.getpid(), signum)
+    for _ in range(1000):
+        pass
+
+
 @pytest.fixture
 def restore_handlers():
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -338,9 +345,7 @@ def restore_handlers():
 def test_a_signal_inside_interruptible_raises_interrupted_with_that_signal(signum, restore_handlers):
     with pytest.raises(sweep.Interrupted) as info:
         with sweep.interruptible():
-            os.kill(os.getpid(), signum)
-            for _ in range(1000):  # the handler runs between bytecodes
-                pass
+            signal_self(signum)
     assert info.value.signum == signum and info.value.exit_code == 128 + signum
     assert "nothing was half-written" in str(info.value)
 
@@ -350,18 +355,14 @@ def test_an_error_that_a_stop_turned_into_another_exception_is_still_the_stop(re
     with pytest.raises(sweep.Interrupted) as info:
         with sweep.interruptible():
             try:
-                os.kill(os.getpid(), signal.SIGTERM)
-                for _ in range(1000):
-                    pass
+                signal_self(signal.SIGTERM)
             except KeyboardInterrupt:
                 raise ImportError("initialization failed")
     assert info.value.exit_code == 143
     with pytest.raises(sweep.Interrupted):  # a stop that library code swallowed
         with sweep.interruptible():
             try:
-                os.kill(os.getpid(), signal.SIGINT)
-                for _ in range(1000):
-                    pass
+                signal_self(signal.SIGINT)
             except KeyboardInterrupt:
                 pass
     with pytest.raises(ImportError):  # without a stop, an error is that error
@@ -374,9 +375,7 @@ def test_after_a_stop_a_background_thread_error_prints_nothing(restore_handlers,
 
     with pytest.raises(sweep.Interrupted):
         with sweep.interruptible():
-            os.kill(os.getpid(), signal.SIGINT)
-            for _ in range(1000):
-                pass
+            signal_self(signal.SIGINT)
     worker = threading.Thread(target=lambda: 1 / 0)
     worker.start()
     worker.join()
