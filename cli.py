@@ -164,7 +164,7 @@ def _run(args):
         common = {"results_dir": results_dir, "figures_dir": figures_dir, "config": config,
                   "expert_sets": expert_sets, "workers": workers}
         if job == "animations":
-            studies.make_animations(figures_dir, settings, config=config)
+            studies.make_animations(figures_dir, settings, config=config, expert_sets=expert_sets)
             print(f"done in {time.perf_counter() - start:.0f}s; animations: {figures_dir}")
             return 0
         if job == "sensitivity":

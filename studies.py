@@ -257,12 +257,14 @@ ANIMATED = ("pendulum-length", "cartpole-length")
 
 
 def make_animations(figures_dir=rp.FIGURES_DIR, settings=ANIMATED, seed=0, config=None,
-                    progress=print):
+                    progress=print, expert_sets=None):
     """GIFs of the five experts of each panel and of a trained SCOTIL and SMMOTIL agent.
 
     The agents are trained with reproduce.imitate (seed `seed`, the full config) and then
     run greedily from the same start state on the agent's dynamics. Writes
     ``experts_<setting>.gif`` and ``agents_<setting>.gif``; returns {path: n_frames}.
+    `expert_sets` (setting -> ExpertSet), when the caller has loaded them already; default:
+    the cached demonstrations.
     """
     import animations
 
@@ -270,7 +272,8 @@ def make_animations(figures_dir=rp.FIGURES_DIR, settings=ANIMATED, seed=0, confi
     written = {}
     for setting in sweep.check_names("settings", list(settings), rp.SETTINGS):
         env_name, key = rp.SETTINGS[setting]
-        expert_set = rp.load_experts(setting)
+        expert_set = (rp.load_experts(setting) if expert_sets is None
+                      else expert_sets[setting])
         lengths = [m["params"]["length"] for m in expert_set.meta]
         path = Path(figures_dir) / f"experts_{setting}.gif"
         written[path] = animations.animate(list(expert_set.states), env_name, lengths,
