@@ -286,8 +286,9 @@ def _end_pool(executor):
         p.terminate()
     for p in processes:
         p.join(timeout=3)
-        if p.is_alive():
-            p.kill()
+        if p.is_alive():    # SIGTERM still blocked: forked but not yet in `_worker_init`
+            p.kill()        # SIGKILL cannot be blocked; join reaps it, so none outlives this
+            p.join()
 
 
 def _call(fn, args):

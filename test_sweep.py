@@ -5,8 +5,10 @@ the lock, the stop path and the argument checks. Toy tasks only: nothing here kn
 import concurrent.futures
 import fcntl
 import json
+import multiprocessing
 import os
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -603,6 +605,31 @@ def test_a_stop_ends_the_default_pools_running_workers(restore_handlers):
         for p in processes:
             p.kill()
         ex.shutdown(wait=False, cancel_futures=True)
+
+
+def _deaf(ready):  # a worker that was forked but has not yet reached _worker_init
+    signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGTERM])
+    ready.set()
+    time.sleep(60)
+
+
+def test_ending_the_pool_also_ends_a_worker_that_blocks_sigterm():
+    ready = multiprocessing.get_context("fork").Event()
+    deaf = multiprocessing.get_context("fork").Process(target=_deaf, args=(ready,))
+    deaf.start()
+    ready.wait(10)
+
+    class Executor:  # the one thing _end_pool reads of a ProcessPoolExecutor, and shutdown
+        _processes = {deaf.pid: deaf}
+
+        def shutdown(self, wait, cancel_futures):
+            pass
+
+    try:
+        sweep._end_pool(Executor())
+        assert not deaf.is_alive() and deaf.exitcode == -signal.SIGKILL
+    finally:
+        deaf.kill()
 
 
 def test_a_stop_without_a_signal_number_is_sigint(restore_handlers):
