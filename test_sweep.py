@@ -569,9 +569,9 @@ def test_a_stop_names_how_many_runs_are_saved(tmp_path, restore_handlers):
 
 
 def test_a_crash_does_not_stop_the_runs_after_it():
-    results, failures = sweep.execute({1: (_crash, ("boom",)), 2: (_toy, (1, 2.0))},
-                                      concurrent.futures.ThreadPoolExecutor(1), None,
-                                      lambda k, r: None, lambda s: None, lambda: "")
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:  # no thread left for later forks
+        results, failures = sweep.execute({1: (_crash, ("boom",)), 2: (_toy, (1, 2.0))}, ex,
+                                          None, lambda k, r: None, lambda s: None, lambda: "")
     assert list(results) == [2] and [k for k, _ in failures] == [1]
 
 
