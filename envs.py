@@ -78,7 +78,8 @@ def _finite_floats(name, value, labels=None):
     labels = labels or [f"{name}[{i}]" for i in range(len(items))]
     if len(items) != len(labels) or not items:
         raise ValueError(f"{what}, got {len(items)} values: {value!r}")
-    return tuple(_finite(label, item, None, what) for label, item in zip(labels, items))
+    return tuple(_finite(label, item, None, "a finite number")
+                 for label, item in zip(labels, items))
 
 
 def _checked_action(action, n, start=0):
@@ -450,8 +451,9 @@ class Pendulum(_Env):
         return -high, high
 
     def draw(self, ax):
-        """Draw the rod in matplotlib Axes ``ax`` (1.2 l around the pivot); return ``pose(obs)``,
-        which moves the drawing to observation ``obs`` and returns its artists."""
+        """Draw the rod (a 4-point line in colour "C0" with round ends) and the pivot (a gray
+        4-point dot) in matplotlib Axes ``ax``, in metres, 1.2 l around the pivot; return
+        ``pose(obs)``, which moves the drawing to observation ``obs`` and returns its artists."""
         reach = 1.2 * self._length
         self._frame(ax, (-reach, reach), (-reach, reach))
         rod, = ax.plot([], [], "-", color="C0", lw=4, solid_capstyle="round")
@@ -563,12 +565,14 @@ class CartPole(_Env):
         return box["low"], box["high"]
 
     def draw(self, ax):
-        """Draw track, cart (0.4 m x 0.24 m) and pole (2 l long) in matplotlib Axes ``ax``;
-        return ``pose(obs)``, which moves the drawing to observation ``obs``."""
+        """Draw the track (a gray 0.8-point line at y = 0), the cart (black, 0.4 m x 0.24 m,
+        centred on (x, 0)) and the pole (2 l long, a 4-point line in colour "C0" with round
+        ends) in matplotlib Axes ``ax``, in metres: x within ±1.2 ``x_threshold``, y from
+        -0.3 to 2.2 l. Return ``pose(obs)``, which moves the drawing to observation ``obs``."""
         from matplotlib.patches import Rectangle
         self._frame(ax, (-1.2 * self.x_threshold, 1.2 * self.x_threshold),
                     (-0.3, 2.2 * self._length))
-        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.axhline(0.0, ls="-", color="0.6", lw=0.8, solid_capstyle="butt")
         cart = ax.add_patch(Rectangle((-0.2, -0.12), 0.4, 0.24, color="k"))
         pole, = ax.plot([], [], "-", color="C0", lw=4, solid_capstyle="round")
 

@@ -2,6 +2,7 @@
 wrappers, spaces, seeding, rendering, bad input."""
 
 import math
+import re
 import subprocess
 import sys
 import warnings
@@ -552,6 +553,113 @@ def test_render_human_shows_a_pyplot_window_and_close_closes_it():
     plt.close(other)
 
 
+# Frame geometry. render() draws at 100 dpi on axes that fill the frame with equal scales
+# (matplotlib's aspect "equal" shrinks the box about its centre); the tests measure what a
+# frame shows in metres and points, with the view and sizes the docstrings give.
+_C0, _GRAY_3, _GRAY_6 = (31, 119, 180), (77, 77, 77), (153, 153, 153)  # "C0", "0.3", "0.6"
+_PX_PER_PT = 100 / 72
+
+
+def _coverage(frame, *colours):
+    """Per pixel, the fraction of each colour painted over the white background (least
+    squares on the three channels): shape (len(colours), H, W)."""
+    paint = np.array(colours, dtype=float).T - 255.0                        # (3, k)
+    seen = frame.reshape(-1, 3).T.astype(float) - 255.0                      # (3, H W)
+    return np.linalg.lstsq(paint, seen, rcond=None)[0].reshape((len(colours),) + frame.shape[:2])
+
+
+def _scene(frame, xlim, ylim):
+    """Pixel centres in scene metres (x right, y up), and the pixels per metre."""
+    h, w = frame.shape[:2]
+    scale = min(w / (xlim[1] - xlim[0]), h / (ylim[1] - ylim[0]))
+    col, row = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    return sum(xlim) / 2 + (col - w / 2) / scale, sum(ylim) / 2 - (row - h / 2) / scale, scale
+
+
+def _along(x, y, base, tip, scale):
+    """Each pixel's position along the segment base -> tip and its distance from the
+    segment's line, and the segment's length, all in pixels."""
+    length = math.dist(base, tip)
+    ux, uy = (tip[0] - base[0]) / length, (tip[1] - base[1]) / length
+    s = ((x - base[0]) * ux + (y - base[1]) * uy) * scale
+    t = np.abs(-(x - base[0]) * uy + (y - base[1]) * ux) * scale
+    return s, t, length * scale
+
+
+def _check_stroke(ink, s, t, length):
+    """A 4-point line along s in [0, length] with round ends: its width away from the ends,
+    and the ink of its last 15 pixels with the half-disc cap beyond the tip."""
+    width, near = 4 * _PX_PER_PT, t < 10
+    middle = near & (s > length / 2) & (s < 3 * length / 4)
+    assert abs(ink[middle].sum() / (length / 4) - width) < 0.1
+    round_end = 15 * width + math.pi * width**2 / 8        # a square end adds 3.3 more
+    assert abs(ink[near & (s > length - 15)].sum() - round_end) < 1.5
+
+
+@pytest.mark.parametrize("length, theta", [(0.7, 0.3), (0.4, -2.0)])
+def test_render_draws_the_rod_to_scale_with_a_gray_pivot(length, theta):
+    env = Pendulum(length=length, render_mode="rgb_array")
+    env.state = (theta, 0.0)
+    frame = env.render()
+    rod, pivot = _coverage(frame, _C0, _GRAY_3)
+    x, y, scale = _scene(frame, (-1.2 * length, 1.2 * length), (-1.2 * length, 1.2 * length))
+    tip = (-length * math.sin(theta), length * math.cos(theta))         # θ counter-clockwise
+    _check_stroke(rod, *_along(x, y, (0.0, 0.0), tip, scale))
+    # the pivot: a 4-point disc with matplotlib's 1-point edge, centred on (0, 0)
+    at = np.hypot(x, y) * scale < 10
+    assert abs(pivot[at].sum() - math.pi * (5 * _PX_PER_PT / 2)**2) < 3
+    assert np.hypot((pivot * x)[at].sum(), (pivot * y)[at].sum()) / pivot[at].sum() * scale < 1
+
+
+@pytest.mark.parametrize("length, x_cart, theta", [(0.3, 1.0, 0.2), (2.0, -0.5, -0.1)])
+def test_render_draws_cart_track_and_pole_to_scale(length, x_cart, theta):
+    env = CartPole(length=length, render_mode="rgb_array")
+    env.state = (x_cart, 0.0, theta, 0.0)
+    frame = env.render()
+    x, y, scale = _scene(frame, (-2.88, 2.88), (-0.3, 2.2 * length))  # x: ±1.2 x_threshold
+    cart = np.all(frame < 60, axis=2)                                    # black
+    edges = [x[cart].min(), x[cart].max(), y[cart].min(), y[cart].max()]
+    np.testing.assert_allclose(edges, [x_cart - 0.2, x_cart + 0.2, -0.12, 0.12],
+                               atol=1.5 / scale)                        # 0.4 m x 0.24 m
+    # the track: a 0.8-point line at y = 0 across the view, seen beside the cart
+    (track,) = _coverage(frame, _GRAY_6)
+    beside = (np.abs(x[0] - x_cart) > 1.0) & (np.abs(x[0]) < 2.8)
+    assert abs(track[:, beside].sum() / beside.sum() - 0.8 * _PX_PER_PT) < 0.1
+    assert abs((track * y)[:, beside].sum() / track[:, beside].sum()) * scale < 1
+    # the pole: 2 l from the cart's centre, leaning towards +x for θ > 0
+    tip = (x_cart + 2 * length * math.sin(theta), 2 * length * math.cos(theta))
+    _check_stroke(_coverage(frame, _C0)[0], *_along(x, y, (x_cart, 0.0), tip, scale))
+
+
+def test_render_keeps_its_sizes_under_other_matplotlib_defaults():
+    import matplotlib
+    others = {"figure.dpi": 40, "figure.figsize": (2.0, 3.0), "lines.linewidth": 9.0,
+              "lines.linestyle": ":", "lines.markersize": 20.0, "lines.solid_capstyle": "butt"}
+    for name, state in (("Pendulum", (0.4, 0.0)), ("CartPole", (0.5, 0.0, 0.1, 0.0))):
+        plain = _env_frame(name, state)
+        with matplotlib.rc_context(others):
+            np.testing.assert_array_equal(_env_frame(name, state), plain)
+
+
+@pytest.mark.parametrize("name, fps", [("Pendulum", 20), ("CartPole", 50)])
+def test_render_human_window_is_frame_size_and_shows_each_frame_for_1_over_fps(name, fps,
+                                                                               monkeypatch):
+    import matplotlib
+    import matplotlib.pyplot as plt
+    pauses = []
+    monkeypatch.setattr(plt, "pause", pauses.append)
+    env = make(name, render_mode="human")
+    with matplotlib.rc_context({"figure.dpi": 40, "figure.figsize": (2.0, 3.0)}):
+        env.reset(seed=0)
+    env.step(0)
+    try:
+        assert env._figure.dpi == 100
+        assert tuple(env._figure.get_size_inches() * 100) == pytest.approx(env.frame_size)
+        assert pauses == [1 / fps, 1 / fps]                    # one per reset and per step
+    finally:
+        env.close()
+
+
 def test_metadata_spec_and_unwrapped_are_gymnasiums():
     for env, fps in ((Pendulum(), 20), (CartPole(), 50)):
         assert env.metadata == {"render_modes": ["human", "rgb_array"], "render_fps": fps}
@@ -564,10 +672,10 @@ def test_metadata_spec_and_unwrapped_are_gymnasiums():
 
 def test_box_samples_equal_gymnasium_box_for_the_same_seed():
     gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
-    # 1, 2, 3 and 4 coordinates bounded, unbounded, bounded below only, above only
+    # 2, 2, 3 and 4 coordinates bounded, unbounded, bounded below only, above only
     inf = math.inf
-    low = [-1.0, -inf, -inf, 0.5, 0.0, -3.0, -inf, -inf, -inf, -inf]
-    high = [1.0, inf, inf, inf, inf, inf, 2.0, 0.0, -1.0, 5.0]
+    low = [-1.0, 2.0, -inf, -inf, 0.5, 0.0, -3.0, -inf, -inf, -inf, -inf]
+    high = [1.0, 3.0, inf, inf, inf, inf, inf, 2.0, 0.0, -1.0, 5.0]
     ours, theirs = envs.Box(low, high), gym.spaces.Box(np.array(low), np.array(high),
                                                        dtype=np.float64)
     assert ours.seed(3) == theirs.seed(3) == 3
@@ -586,7 +694,7 @@ def test_discrete_contains_equals_gymnasium_contains(x):
 
 
 @pytest.mark.parametrize("x", [[0.0, 0.5], np.zeros(2), np.zeros(2, np.float32), [0, 0],
-                               [2.0, 0.0], [0.0], np.zeros(3), "ab", [None, 0.0],
+                               [2.0, 0.0], [0.0], np.zeros(3), "ab", [None, 0.0], ["0.5", "1"],
                                np.zeros(2, complex)])
 def test_box_contains_equals_gymnasium_contains(x):
     gym = pytest.importorskip("gymnasium", reason=_ENV_GYM_REASON)
@@ -972,6 +1080,52 @@ _ENV_BAD = (
 @pytest.mark.parametrize("call, error, regex", _ENV_BAD)
 def test_envs_bad_input_raises_naming_the_argument(call, error, regex):
     with pytest.raises(error, match=rf"(?<!\w){regex}(?!\w)"):
+        call()
+
+
+_ENV_UNITS = {"length": "(m)", "mass": "(kg)", "masscart": "(kg)", "masspole": "(kg)",
+              "gravity": "(m/s^2)"}
+
+
+@pytest.mark.parametrize("name, arg", _ENV_PHYSICAL)
+def test_a_physical_parameters_message_says_positive_in_its_unit(name, arg):
+    for value, error in [(-1.0, ValueError), ("1", TypeError)]:
+        with pytest.raises(error, match=rf"positive number {re.escape(_ENV_UNITS[arg])}"):
+            make(name, **{arg: value})
+
+
+# What a message says beyond the argument's name: the expectation's key word and what was
+# given (its type for a TypeError), as the house rule for bad input asks.
+_ENV_SAYS = [
+    pytest.param(_env_call(Pendulum, mass="1"), TypeError, "of type str", id="type of a float"),
+    pytest.param(_env_call(CartPole, max_steps=1.5), TypeError, "of type float", id="int type"),
+    pytest.param(_env_call(setattr, Pendulum(), "state", 3.0), TypeError, "of type float",
+                 id="sequence type"),
+    pytest.param(_env_call(CartPole().reset, options=[1]), TypeError, "of type list",
+                 id="options type"),
+    pytest.param(_env_call(_env_started("CartPole").step, 0.5), TypeError, "of type float",
+                 id="action type"),
+    pytest.param(_env_call(_env_started("CartPole").step, 0.5), TypeError, r"range\(0, 2\)",
+                 id="action type range"),
+    pytest.param(_env_call(_env_started("CartPole").step, 2), ValueError, r"range\(0, 2\)",
+                 id="action range"),
+    pytest.param(_env_call(envs._checked_action, 0.5, 2, 1), TypeError, r"range\(1, 3\)",
+                 id="type range with start"),
+    pytest.param(_env_call(envs._checked_action, 0, 2, 1), ValueError, r"range\(1, 3\)",
+                 id="range with start"),
+    pytest.param(_env_call(Pendulum, torques=()), ValueError, "non-empty", id="torques empty"),
+    pytest.param(_env_call(setattr, Pendulum(), "state", (0.0,)), ValueError, "length-2",
+                 id="state length"),
+    pytest.param(_env_call(setattr, Pendulum(), "state", (math.nan, 0.0)), ValueError,
+                 "finite number", id="state finite"),
+    pytest.param(_env_call(Pendulum().reset, options={"x_init": math.inf}), ValueError,
+                 "finite number", id="options finite"),
+]
+
+
+@pytest.mark.parametrize("call, error, says", _ENV_SAYS)
+def test_envs_messages_say_what_was_expected_and_given(call, error, says):
+    with pytest.raises(error, match=says):
         call()
 
 
