@@ -9,6 +9,7 @@ import multiprocessing
 import os
 import signal
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -605,6 +606,62 @@ def test_a_stop_ends_the_default_pools_running_workers(restore_handlers):
         for p in processes:
             p.kill()
         ex.shutdown(wait=False, cancel_futures=True)
+
+
+class _Exit(Exception):
+    pass
+
+
+def _fake_os(ppids, alive):
+    """What `_watch_parent` reads of `os`: getppid answers from `ppids`, kill(pid, 0) finds
+    the parent while `alive` says so, and _exit raises _Exit (calls are recorded)."""
+    calls = []
+
+    def kill(pid, sig):
+        calls.append(("kill", pid, sig))
+        if not alive.pop(0):
+            raise ProcessLookupError(pid)
+
+    def _exit(code):
+        raise _Exit(code)
+    return types.SimpleNamespace(getppid=lambda: ppids.pop(0), kill=kill, _exit=_exit), calls
+
+
+@pytest.mark.parametrize("ppids, alive, checks", [
+    ([7, 7, 1], [True, True], 3),      # re-parented (the parent died) at the third check
+    ([7, 7], [True, False], 2),        # the parent is gone at the second check
+])
+def test_a_worker_exits_when_its_parent_is_gone(monkeypatch, ppids, alive, checks):
+    fake_os, calls = _fake_os(ppids, alive)
+    sleeps = []
+    monkeypatch.setattr(sweep, "os", fake_os)
+    monkeypatch.setattr(sweep.time, "sleep", sleeps.append)
+    with pytest.raises(_Exit) as info:
+        sweep._watch_parent(42, 7)
+    assert info.value.args == (1,) and sleeps == [0.5] * checks
+    assert calls == [("kill", 42, 0)] * 2        # is the parent there? (signal 0 sends none)
+
+
+def test_worker_init_ignores_ctrl_c_lets_sigterm_kill_and_watches_the_parent(
+        monkeypatch, restore_handlers):
+    started = []
+
+    class Thread:
+        def __init__(self, target, args, daemon):
+            self.call = (target, args, daemon)
+
+        def start(self):
+            started.append(self.call)
+    monkeypatch.setattr(sweep.threading, "Thread", Thread)
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, sweep._STOP_SIGNALS)  # as forked
+    try:
+        sweep._worker_init(42)
+        assert not {signal.SIGINT, signal.SIGTERM} & signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+    assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    assert started == [(sweep._watch_parent, (42, os.getppid()), True)]
 
 
 def _deaf(ready):  # a worker that was forked but has not yet reached _worker_init
