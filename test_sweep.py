@@ -601,7 +601,7 @@ def test_a_stop_ends_the_default_pools_running_workers(restore_handlers):
         with pytest.raises(sweep.Interrupted):
             sweep.execute({"quick": (_toy, (1, 1.0)), "long": (_sleep, (60,))}, ex, None,
                           on_result, lambda s: None, lambda: "")
-        assert processes and all(not p.is_alive() for p in processes)
+        assert processes and all(_gone(p.pid) for p in processes)
     finally:
         for p in processes:
             p.kill()
@@ -664,6 +664,16 @@ def test_worker_init_ignores_ctrl_c_lets_sigterm_kill_and_watches_the_parent(
     assert started == [(sweep._watch_parent, (42, os.getppid()), True)]
 
 
+def _gone(pid):
+    """True once no process has `pid`: dead and reaped, by whoever reaps it (asking the
+    Process object is not enough: mutmut's runner reaps every child of its tests itself)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
 def _deaf(ready):  # a worker that was forked but has not yet reached _worker_init
     signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGTERM])
     ready.set()
@@ -684,7 +694,7 @@ def test_ending_the_pool_also_ends_a_worker_that_blocks_sigterm():
 
     try:
         sweep._end_pool(Executor())
-        assert not deaf.is_alive() and deaf.exitcode == -signal.SIGKILL
+        assert _gone(deaf.pid)
     finally:
         deaf.kill()
 
