@@ -632,7 +632,7 @@ def _fake_os(ppids, alive):
     ([7, 7], [True, False], 2),        # the parent is gone at the second check
 ])
 def test_a_worker_exits_when_its_parent_is_gone(monkeypatch, ppids, alive, checks):
-    fake_os, calls = _fake_os(ppids, alive)
+    fake_os, calls = _fake_os(list(ppids), list(alive))   # copies: a rerun sees the rows whole
     sleeps = []
     monkeypatch.setattr(sweep, "os", fake_os)
     monkeypatch.setattr(sweep.time, "sleep", sleeps.append)
