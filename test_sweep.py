@@ -576,7 +576,8 @@ def test_a_crash_does_not_stop_the_runs_after_it():
     assert list(results) == [2] and [k for k, _ in failures] == [1]
 
 
-def test_the_default_pool_has_a_worker_per_core_that_ignores_ctrl_c():
+def test_the_default_pool_has_a_worker_per_core_that_ignores_ctrl_c(restore_handlers):
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # what a worker would inherit
     ex = sweep.pool()
     try:
         assert ex._max_workers == os.cpu_count() and ex.ends_with_sweep is True
@@ -674,15 +675,16 @@ def _gone(pid):
     return False
 
 
-def _deaf(ready):  # a worker that was forked but has not yet reached _worker_init
+def _deaf(ready, finished):  # a worker that was forked but has not yet reached _worker_init
     signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGTERM])
     ready.set()
-    time.sleep(60)
+    time.sleep(20)
+    finished.set()
 
 
 def test_ending_the_pool_also_ends_a_worker_that_blocks_sigterm():
-    ready = multiprocessing.get_context("fork").Event()
-    deaf = multiprocessing.get_context("fork").Process(target=_deaf, args=(ready,))
+    ready, finished = multiprocessing.get_context("fork").Event(), multiprocessing.Event()
+    deaf = multiprocessing.get_context("fork").Process(target=_deaf, args=(ready, finished))
     deaf.start()
     ready.wait(10)
 
@@ -694,7 +696,7 @@ def test_ending_the_pool_also_ends_a_worker_that_blocks_sigterm():
 
     try:
         sweep._end_pool(Executor())
-        assert _gone(deaf.pid)
+        assert _gone(deaf.pid) and not finished.is_set()   # killed, not waited for
     finally:
         deaf.kill()
 
@@ -708,8 +710,9 @@ def test_a_stop_without_a_signal_number_is_sigint(restore_handlers):
 
 
 def test_a_second_signal_exits_at_once_with_its_code(restore_handlers):
-    with pytest.raises(KeyboardInterrupt):  # the first signal: raise once, here too
-        sweep._first_signal(signal.SIGINT, None)
+    with pytest.raises(KeyboardInterrupt) as info:  # the first signal: raise, naming it
+        sweep._first_signal(signal.SIGTERM, None)
+    assert info.value.args == (signal.SIGTERM,)
     pid = os.fork()
     if pid == 0:  # the child: the first signal's handler, then a second signal
         try:
@@ -733,3 +736,18 @@ def test_the_messages_say_what_was_given(call, given):
 
 def test_seed_zero_and_a_single_seed_are_valid():
     assert sweep.check_seeds("s", 1) == [0] and sweep.check_seeds("s", [0]) == [0]
+
+
+def test_check_sweep_args_returns_the_folders_and_refuses_a_bad_executor_or_progress(tmp_path):
+    results, figures = tmp_path / "runs", tmp_path / "figs"
+    assert sweep.check_sweep_args(None, print, results, None) == (results, results)
+    assert sweep.check_sweep_args(None, print, str(results), figures) == (results, figures)
+    assert results.is_dir() and figures.is_dir()                   # made before any work
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:
+        assert sweep.check_sweep_args(ex, print, results, None) == (results, results)
+    for args, name in [(("pool", print, results, None), "executor"),
+                       ((None, "print", results, None), "progress"),
+                       ((None, print, None, None), "results_dir"),
+                       ((None, print, results, 3), "figures_dir")]:
+        with pytest.raises(TypeError, match=rf"\b{name}\b.*\b(str|int|NoneType|print)\b"):
+            sweep.check_sweep_args(*args)
