@@ -62,9 +62,10 @@ def bootstrap_difference(a, b, samples, confidence, rng):
     """Percentile bootstrap interval of mean(a) − mean(b), each group resampled on its own.
 
     The two-sided percentile-bootstrap p-value of "no difference" comes from the same
-    resamples: p = 2·min(P*(diff <= 0), P*(diff >= 0)) (with the +1 correction), so that p < 1 −
-    `confidence` exactly when the interval excludes 0, up to ties. Also returns Welch's t statistic and its Welch–Satterthwaite degrees of freedom (no
-    p-value: that needs the Student-t CDF, which numpy does not provide).
+    resamples: p = 2·min(P*(diff <= 0), P*(diff >= 0)) (with the +1 correction), so that
+    p < 1 − `confidence` exactly when the interval excludes 0, up to ties. Also returns
+    Welch's t statistic and its Welch–Satterthwaite degrees of freedom (no p-value: that
+    needs the Student-t CDF, which numpy does not provide).
 
     >>> out = bootstrap_difference([3.0, 4.0, 5.0], [1.0, 1.0, 1.0], 100, 0.9,
     ...                            np.random.default_rng(0))
