@@ -596,13 +596,14 @@ def test_a_stop_ends_the_default_pools_running_workers(restore_handlers):
 
     def on_result(key, result):  # the long run is still running in its worker
         processes.extend(ex._processes.values())
-        raise KeyboardInterrupt(signal.SIGINT)
+        raise KeyboardInterrupt(signal.SIGTERM)
 
     try:
-        with pytest.raises(sweep.Interrupted):
+        with pytest.raises(sweep.Interrupted) as info:
             sweep.execute({"quick": (_toy, (1, 1.0)), "long": (_sleep, (60,))}, ex, None,
                           on_result, lambda s: None, lambda: "")
         assert processes and all(_gone(p.pid) for p in processes)
+        assert info.value.signum == signal.SIGTERM                 # the stop keeps its signal
     finally:
         for p in processes:
             p.kill()
@@ -745,9 +746,9 @@ def test_check_sweep_args_returns_the_folders_and_refuses_a_bad_executor_or_prog
     assert results.is_dir() and figures.is_dir()                   # made before any work
     with concurrent.futures.ThreadPoolExecutor(1) as ex:
         assert sweep.check_sweep_args(ex, print, results, None) == (results, results)
-    for args, name in [(("pool", print, results, None), "executor"),
-                       ((None, "print", results, None), "progress"),
-                       ((None, print, None, None), "results_dir"),
-                       ((None, print, results, 3), "figures_dir")]:
-        with pytest.raises(TypeError, match=rf"\b{name}\b.*\b(str|int|NoneType|print)\b"):
+    for args, name, given in [(("pool", print, results, None), "executor", "str"),
+                              ((None, "print", results, None), "progress", "'print'"),
+                              ((None, print, None, None), "results_dir", "NoneType"),
+                              ((None, print, results, 3), "figures_dir", "int")]:
+        with pytest.raises(TypeError, match=rf"\b{name}\b.*got {given}"):
             sweep.check_sweep_args(*args)
