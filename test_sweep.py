@@ -338,10 +338,13 @@ def signal_self(signum):
 
 @pytest.fixture
 def restore_handlers():
+    """The stop signals' handlers, and the first stop this process recorded, as they were."""
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = dict(sweep._STOP)
     yield
     for s, h in saved.items():
         signal.signal(s, h)
+    sweep._STOP.update(stop)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
