@@ -153,6 +153,122 @@ def test_train_expert_records_a_greedy_demonstration_with_its_metadata():
     assert np.array_equal(states, again) and meta2["demo_return"] == meta["demo_return"]
 
 
+def _recording_dqn(monkeypatch, returns_by_seed):
+    """dqn_numpy.train and evaluate as experts.train_expert calls them, recorded; evaluate
+    answers `returns_by_seed[seed of the agent]` so the test chooses the best seed."""
+    trained, evaluated = [], []
+    real_train = experts.dqn_numpy.train
+
+    def train(env, config, episodes, eval_env=None):
+        out = real_train(env, config, min(episodes, 2), eval_env=eval_env)
+        trained.append({"env": env, "seed": config.seed, "episodes": episodes,
+                        "eval_env": eval_env, "agent": out[1]})
+        return out
+
+    def evaluate(agent, env, episodes, seed):
+        evaluated.append({"env": env, "episodes": episodes, "seed": seed})
+        return np.array(returns_by_seed[next(t["seed"] for t in trained if t["agent"] is agent)])
+
+    monkeypatch.setattr(experts.dqn_numpy, "train", train)
+    monkeypatch.setattr(experts.dqn_numpy, "evaluate", evaluate)
+    return trained, evaluated
+
+
+@pytest.mark.parametrize("returns_by_seed, best", [
+    ({0: [1.0, 3.0], 1: [5.0, 5.0]}, 1),     # the better evaluation wins
+    ({0: [4.0, 4.0], 1: [4.0, 4.0]}, 0),     # a tie keeps the earlier seed
+])
+def test_train_expert_keeps_the_best_seed_on_the_configured_pendulum(monkeypatch,
+                                                                     returns_by_seed, best):
+    trained, evaluated = _recording_dqn(monkeypatch, returns_by_seed)
+    params = {"length": 0.5, "mass": 1.0}
+    config = experts.ExpertConfig(episodes=2, seeds=(0, 1), eval_episodes=2, demo_seed=11)
+    states, meta = experts.train_expert("Pendulum", params, config)
+    assert [t["seed"] for t in trained] == [0, 1] and {t["episodes"] for t in trained} == {2}
+    for t in trained:  # trained on the paper's v0 dynamics, evaluated on a second such env
+        assert (t["env"].version, t["env"].length, t["eval_env"].version) == ("v0", 0.5, "v0")
+        assert t["eval_env"] is not t["env"] and t["eval_env"].length == 0.5
+    assert [e["episodes"] for e in evaluated] == [2, 2]
+    assert all(e["seed"] != config.demo_seed for e in evaluated)   # not the demo's episode
+    agent = trained[best]["agent"]
+    replay, ret = experts.dqn_numpy.rollout(envs.make("Pendulum", **params, version="v0"),
+                                            agent.greedy_action, 11)
+    np.testing.assert_array_equal(states, replay)
+    seconds = meta.pop("seconds")
+    assert 0 < seconds < 600
+    assert meta == {"env": "Pendulum", "params": params, "train_seed": best,
+                    "seeds_tried": [0, 1], "train_episodes": 2,
+                    "eval_return_mean": float(np.mean(returns_by_seed[best])),
+                    "eval_return_std": float(np.std(returns_by_seed[best])),
+                    "demo_seed": 11, "demo_return": ret, "demo_length": len(replay)}
+
+
+def test_train_expert_and_ensure_experts_default_to_expert_config(tmp_path, monkeypatch):
+    trained, _ = _recording_dqn(monkeypatch, {0: [1.0], 1: [2.0]})
+    experts.train_expert("CartPole", {"length": 0.5, "masscart": 1.0})
+    assert [(t["seed"], t["episodes"]) for t in trained] == [(0, 400), (1, 400)]
+    configs = []
+    monkeypatch.setattr(experts, "train_expert", lambda e, p, c: configs.append(c) or 1 / 0)
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:
+        with pytest.raises(RuntimeError):
+            experts.ensure_experts(["cartpole-mass"], executor=ex, data_dir=tmp_path,
+                                   progress=quiet)
+    assert configs == [experts.ExpertConfig()] * 5
+
+
+def test_make_env_builds_the_parameters_and_the_pendulum_version():
+    pend = experts._make_env("Pendulum", {"length": 0.5, "mass": 2.0}, "v0")
+    assert (pend.version, pend.length, pend.mass) == ("v0", 0.5, 2.0)
+    cart = experts._make_env("CartPole", {"length": 1.2, "masscart": 5.0})
+    assert (cart.length, cart.masscart) == (1.2, 5.0)
+
+
+def test_expert_config_takes_the_smallest_values():
+    config = experts.ExpertConfig(episodes=1, eval_episodes=1, demo_seed=0, seeds=(0,))
+    assert (config.episodes, config.demo_seed) == (1, 0)
+
+
+def test_expert_set_digest_follows_every_value_of_the_demonstrations():
+    a = experts.random_expert_set("pendulum-mass", steps=5)
+    changed = [s.copy() for s in a.states]
+    changed[3][2, 1] += 1e-12
+    b = dataclasses.replace(a, states=tuple(changed))
+    assert len(a.digest()) == 16 and a.digest() != b.digest()
+    assert a.digest() == experts.random_expert_set("pendulum-mass", steps=5).digest()
+
+
+def test_random_expert_set_is_seeded_and_capped_at_steps():
+    a, b = (experts.random_expert_set("cartpole-length", steps=7, seed=s) for s in (3, 4))
+    assert a.digest() == experts.random_expert_set("cartpole-length", steps=7, seed=3).digest()
+    assert a.digest() != b.digest()
+    assert all(1 <= len(s) <= 7 for s in a.states)
+    assert [len(s) for s in experts.random_expert_set("pendulum-length", steps=7).states] == [7] * 5
+
+
+def test_ensure_experts_loads_every_cached_setting_without_training(monkeypatch):
+    monkeypatch.setattr(experts, "train_expert", lambda *args: 1 / 0)
+    loaded = experts.ensure_experts(list(experts.SETTINGS), progress=quiet)
+    assert list(loaded) == list(experts.SETTINGS)
+    assert all(loaded[s].digest() == experts.load_experts(s).digest() for s in loaded)
+
+
+def test_ensure_experts_trains_on_a_pool_of_the_workers_asked_and_names_the_folder_on_a_stop(
+        tmp_path, monkeypatch):
+    sizes = []
+
+    def pool(workers=None):
+        sizes.append(workers)
+        return concurrent.futures.ThreadPoolExecutor(workers)
+
+    def stopped(env_name, params, config):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(experts.sweep, "pool", pool)
+    monkeypatch.setattr(experts, "train_expert", stopped)
+    with pytest.raises(experts.sweep.Interrupted) as info:
+        experts.ensure_experts(["cartpole-mass"], workers=1, data_dir=tmp_path, progress=quiet)
+    assert sizes == [1] and str(tmp_path) in str(info.value)
+
+
 def test_ensure_experts_trains_saves_loads_and_regenerates(tmp_path, monkeypatch):
     calls = []
     real = experts.train_expert
@@ -212,6 +328,8 @@ def test_expert_config_refuses_bad_fields_naming_them(kwargs, error, name):
     (lambda: experts.load_experts("pendulum"), ValueError, "setting"),
     (lambda: experts.ensure_experts(["pendulum"]), ValueError, "settings"),
     (lambda: experts.ensure_experts(["pendulum-length"], regenerate="yes"), TypeError, "regenerate"),
+    (lambda: experts.random_expert_set("pendulum"), ValueError, "setting"),
+    (lambda: experts.random_expert_set("pendulum-mass", steps=0), ValueError, "steps"),
 ])
 def test_the_expert_functions_refuse_bad_arguments_naming_them(call, error, name):
     with pytest.raises(error, match=rf"\b{name}\b"):
