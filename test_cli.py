@@ -73,6 +73,53 @@ def test_the_command_line_takes_no_abbreviated_options(argv, capsys):
     assert "unrecognized arguments" in usage_error(argv, capsys)
 
 
+def test_the_parser_defaults_are_the_documented_ones():
+    args = cli.parser().parse_args([])
+    assert vars(args) == {
+        "quick": False, "sensitivity": False, "targets": False, "animations": False,
+        "seeds": None, "episodes": None, "final_window": None,
+        "settings": list(rp.SETTINGS), "methods": list(rp.RUN_KINDS),
+        "choices": list(cli.studies.SENSITIVITY), "workers": os.cpu_count(),
+        "results_dir": None, "figures_dir": None, "regenerate_experts": False,
+        "experts_only": False}
+
+
+def test_the_parser_reads_every_option_with_its_type():
+    args = cli.parser().parse_args([
+        "--sensitivity", "--seeds", "3", "--episodes", "50", "--final-window", "5",
+        "--settings", "pendulum-mass", "cartpole-mass", "--methods", "scotil", "random",
+        "--choices", "K=5", "beta=5", "--workers", "2", "--results-dir", "R",
+        "--figures-dir", "F", "--regenerate-experts", "--experts-only"])
+    assert (args.sensitivity, args.seeds, args.episodes, args.final_window) == (True, 3, 50, 5)
+    assert args.settings == ["pendulum-mass", "cartpole-mass"]
+    assert (args.methods, args.choices) == (["scotil", "random"], ["K=5", "beta=5"])
+    assert (args.workers, args.results_dir, args.figures_dir) == (2, Path("R"), Path("F"))
+    assert args.regenerate_experts and args.experts_only
+    for flag in ("--quick", "--targets", "--animations"):
+        assert getattr(cli.parser().parse_args([flag]), flag[2:])
+
+
+@pytest.mark.parametrize("argv", [["--quick", "--targets"], ["--sensitivity", "--animations"],
+                                  ["--settings", "pendulum"], ["--methods", "dqn"],
+                                  ["--choices", "beta=3"], ["--settings"], ["--quick", "1"]])
+def test_the_parser_refuses_what_the_options_do_not_allow(argv, capsys):
+    with pytest.raises(SystemExit):
+        cli.parser().parse_args(argv)
+    assert capsys.readouterr().err.startswith("usage: reproduce.py")
+
+
+def test_the_help_names_the_program_the_paper_and_each_default():
+    p = cli.parser()
+    text = p.format_help()
+    assert p.prog == "reproduce.py" and "Figure 3" in p.description
+    assert "arXiv:2307.10810" in p.description and "Ctrl-C" in p.description
+    for said in (f"{cli.QUICK['seeds']} seeds, {cli.QUICK['episodes']} episodes",
+                 f"default {cli.FULL['seeds']},", f"default {cli.FULL['episodes']})",
+                 f"{cli.studies.SENSITIVITY_SEEDS} seeds per cell",
+                 f"default {rp.ExperimentConfig.final_window},", "barycenter", "GIFs"):
+        assert said in " ".join(text.split()), said
+
+
 def test_only_the_full_default_jobs_write_the_committed_figures():
     everything = (list(rp.SETTINGS), list(rp.RUN_KINDS))
     assert cli.paths("figure3", 10, 300, *everything) == (rp.RESULTS_DIR / "full", rp.FIGURES_DIR)
