@@ -243,6 +243,15 @@ def test_random_expert_set_is_seeded_and_capped_at_steps():
     assert a.digest() != b.digest()
     assert all(1 <= len(s) <= 7 for s in a.states)
     assert [len(s) for s in experts.random_expert_set("pendulum-length", steps=7).states] == [7] * 5
+    assert [len(s) for s in experts.random_expert_set("pendulum-mass", steps=1).states] == [1] * 5
+
+
+def test_random_expert_set_plays_each_expert_on_its_own_dynamics():
+    # the 0.001 kg cart falls within 3 steps whatever it does; the 1 kg agent's cart does not
+    light = experts.random_expert_set("cartpole-mass", steps=40, seed=5).states[0]
+    agent = experts.dqn_numpy.rollout(envs.make("CartPole", max_steps=40),
+                                      lambda obs: 0, 5)[0]
+    assert len(light) <= 3 < len(agent)
 
 
 def test_ensure_experts_loads_every_cached_setting_without_training(monkeypatch):
