@@ -120,6 +120,80 @@ def test_the_help_names_the_program_the_paper_and_each_default():
         assert said in " ".join(text.split()), said
 
 
+@pytest.fixture
+def jobs(monkeypatch):
+    """Every job and the expert loading recorded (name, args, kwargs), none of them run."""
+    calls = []
+
+    def record(name, answer):
+        return lambda *args, **kwargs: calls.append((name, args, kwargs)) or answer
+    for module, name in [(rp, "run_experiment"), (cli.studies, "run_sensitivity"),
+                         (cli.studies, "run_targets"), (cli.studies, "make_animations")]:
+        monkeypatch.setattr(module, name, record(name, {"result of": name}))
+    monkeypatch.setattr(rp, "ensure_experts", record("ensure_experts", "EXPERT SETS"))
+    for module, name in [(cli.stats, "format_verdict"), (cli.stats, "format_sensitivity"),
+                         (cli.studies, "format_targets"), (cli.stats, "format_experts")]:
+        monkeypatch.setattr(module, name, lambda result, name=name: f"{name} of {result}")
+    return calls
+
+
+def _config_of(call):
+    config = call[2]["config"]
+    return config.episodes, config.final_window, config.moving_window
+
+
+@pytest.mark.parametrize("job, argv, runs, seeds", [
+    ("run_experiment", ["--methods", "scotil", "random"], ["scotil", "random"], 2),
+    ("run_sensitivity", ["--sensitivity", "--choices", "K=5"], ["K=5"], 2),
+    ("run_targets", ["--targets"], None, 2),
+])
+def test_each_job_gets_exactly_what_its_options_say(job, argv, runs, seeds, jobs, tmp_path,
+                                                    capsys):
+    out, figs = tmp_path / "R", tmp_path / "F"
+    argv = argv + ["--seeds", "2", "--episodes", "20", "--final-window", "5", "--settings",
+                   "pendulum-mass", "--workers", "1", "--results-dir", str(out),
+                   "--figures-dir", str(figs)]
+    assert cli.run(argv) == 0
+    (name, args, kwargs), = [c for c in jobs if c[0] != "ensure_experts"]
+    assert name == job
+    assert args == tuple(a for a in (["pendulum-mass"], runs, seeds) if a is not None)
+    assert _config_of(jobs[-1]) == (20, 5, 10)
+    assert {k: kwargs[k] for k in ("results_dir", "figures_dir", "expert_sets", "workers")} \
+        == {"results_dir": out, "figures_dir": figs, "expert_sets": "EXPERT SETS", "workers": 1}
+    assert jobs[0] == ("ensure_experts", (["pendulum-mass"],), {"regenerate": False, "workers": 1})
+    printed = capsys.readouterr().out
+    assert f"{job}" in printed and str(out) in printed and str(figs) in printed
+
+
+def test_controls_alone_need_no_experts_and_short_runs_shrink_the_windows(jobs, tmp_path):
+    assert cli.run(["--methods", "random", "constant", "--episodes", "7", "--seeds", "1",
+                    "--results-dir", str(tmp_path)]) == 0
+    (name, args, kwargs), = jobs
+    assert name == "run_experiment" and kwargs["expert_sets"] is None
+    assert args == (list(rp.SETTINGS), ["random", "constant"], 1) and _config_of(jobs[0]) == (7, 7, 7)
+
+
+def test_quick_and_animations_take_their_presets(jobs, tmp_path):
+    assert cli.run(["--quick", "--methods", "random", "--results-dir", str(tmp_path)]) == 0
+    assert jobs[-1][1][2] == cli.QUICK["seeds"]
+    assert _config_of(jobs[-1]) == (cli.QUICK["episodes"], 30, 10)
+    assert cli.run(["--animations", "--results-dir", str(tmp_path), "--figures-dir",
+                    str(tmp_path / "F")]) == 0
+    assert jobs[-2] == ("ensure_experts", (list(cli.studies.ANIMATED),),
+                        {"regenerate": False, "workers": os.cpu_count()})
+    name, args, kwargs = jobs[-1]
+    assert (name, args) == ("make_animations", (tmp_path / "F", list(cli.studies.ANIMATED)))
+    assert kwargs["expert_sets"] == "EXPERT SETS" and _config_of(jobs[-1]) == (300, 30, 10)
+
+
+def test_experts_only_regenerates_prints_their_table_and_runs_nothing(jobs, tmp_path, capsys):
+    assert cli.run(["--experts-only", "--regenerate-experts", "--settings", "cartpole-mass",
+                    "--results-dir", str(tmp_path)]) == 0
+    assert jobs == [("ensure_experts", (["cartpole-mass"],),
+                     {"regenerate": True, "workers": os.cpu_count()})]
+    assert "format_experts of EXPERT SETS" in capsys.readouterr().out
+
+
 def test_only_the_full_default_jobs_write_the_committed_figures():
     everything = (list(rp.SETTINGS), list(rp.RUN_KINDS))
     assert cli.paths("figure3", 10, 300, *everything) == (rp.RESULTS_DIR / "full", rp.FIGURES_DIR)
