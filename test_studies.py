@@ -240,6 +240,40 @@ def test_a_tiny_targets_study_reuses_the_figure_3_runs(tmp_path, no_plots, monke
     assert text.startswith("pendulum-length (5 experts)") and "SMMOTIL − SCOTIL" in text
 
 
+def test_the_targets_ablation_runs_both_methods_without_the_degenerate_expert(tmp_path,
+                                                                              no_plots,
+                                                                              monkeypatch):
+    monkeypatch.setattr(studies, "TARGET_DRAWS", 1)
+    made = []
+    real = rp.make_task
+    monkeypatch.setattr(rp, "make_task", lambda *a: made.append(a) or real(*a))
+    sets = {"cartpole-mass": experts.random_expert_set("cartpole-mass", steps=30, seed=2)}
+    config = dataclasses.replace(TINY, episodes=2, final_window=2, scotil_atoms=50)
+    outs = []
+    for _ in range(2):  # the second time from the saved runs: the same numbers
+        with CountingExecutor() as ex:
+            outs.append(studies.run_targets(["cartpole-mass"], 2, executor=ex,
+                                            results_dir=tmp_path, config=config,
+                                            expert_sets=sets, progress=quiet))
+    assert list(outs[0]["panels"]) == ["cartpole-mass", "cartpole-mass-4experts"]
+    assert json.dumps(outs[0]) == json.dumps({**outs[1], "computed_runs": 8,
+                                              "seconds": outs[0]["seconds"]})
+    assert outs[1]["computed_runs"] == 0
+    full = sets["cartpole-mass"]
+    left_out = studies.DEGENERATE[1]
+    ablated = [a[4] for a in made if len(a[4].states) == 4]
+    assert len(ablated) == 8 and {a.setting for a in ablated} == {"cartpole-mass"}
+    kept = [i for i in range(5) if i != left_out]
+    for expert_set in ablated:     # the other four experts, in Table 1's order, with their meta
+        assert all(np.array_equal(a, full.states[i]) for a, i in zip(expert_set.states, kept))
+        assert list(expert_set.meta) == [full.meta[i] for i in kept]
+    entry = outs[0]["panels"]["cartpole-mass-4experts"]
+    assert entry["experts"] == 4 and len(entry["experts_to_mixture"]) == 4
+    assert set(entry["runs"]) == set(rp.METHODS)
+    saved = sorted(p.name.split("__")[0] for p in tmp_path.glob("*.npz"))
+    assert saved == ["cartpole-mass"] * 4 + ["cartpole-mass-4experts"] * 4
+
+
 # ---------------------------------------------------------------------------------------
 # Animations
 # ---------------------------------------------------------------------------------------
