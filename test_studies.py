@@ -270,8 +270,30 @@ def test_the_targets_ablation_runs_both_methods_without_the_degenerate_expert(tm
     entry = outs[0]["panels"]["cartpole-mass-4experts"]
     assert entry["experts"] == 4 and len(entry["experts_to_mixture"]) == 4
     assert set(entry["runs"]) == set(rp.METHODS)
+    for r in entry["runs"].values():   # per run d(barycenter) − d(mixture), then its mean
+        gaps = np.subtract(r["to_barycenter"], r["to_mixture"])
+        assert r["bary_minus_mix_mean"] == pytest.approx(gaps.mean(), abs=1e-12)
     saved = sorted(p.name.split("__")[0] for p in tmp_path.glob("*.npz"))
     assert saved == ["cartpole-mass"] * 4 + ["cartpole-mass-4experts"] * 4
+
+
+@pytest.mark.parametrize("study", ["sensitivity", "targets"])
+def test_a_study_whose_run_crashes_names_the_run_and_writes_nothing(study, tmp_path,
+                                                                   no_plots, monkeypatch):
+    def crash(spec, *demonstrations):
+        if spec["method"] == "smmotil" and spec["seed"] == 1:
+            raise ArithmeticError("no reward")
+        return real(spec, *demonstrations)
+    real = rp.run
+    monkeypatch.setattr(rp, "run", crash)
+    call = {"sensitivity": lambda **k: studies.run_sensitivity(["pendulum-length"], ["default"],
+                                                               2, **k),
+            "targets": lambda **k: studies.run_targets(["pendulum-length"], 2, **k)}[study]
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:
+        with pytest.raises(RuntimeError, match=r"smmotil', 1\).*ArithmeticError\('no reward"):
+            call(executor=ex, results_dir=tmp_path, config=TINY, expert_sets=SETS,
+                 progress=quiet)
+    assert not list(tmp_path.glob("*.json")) and no_plots == []
 
 
 # ---------------------------------------------------------------------------------------
