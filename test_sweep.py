@@ -8,6 +8,7 @@ import json
 import multiprocessing
 import os
 import signal
+import threading
 import time
 import types
 from pathlib import Path
@@ -338,13 +339,15 @@ def signal_self(signum):
 
 @pytest.fixture
 def restore_handlers():
-    """The stop signals' handlers, and the first stop this process recorded, as they were."""
+    """The stop signals' handlers, the first stop this process recorded and the thread
+    excepthook (a stop silences it) as they were."""
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    stop = dict(sweep._STOP)
+    stop, hook = dict(sweep._STOP), threading.excepthook
     yield
     for s, h in saved.items():
         signal.signal(s, h)
     sweep._STOP.update(stop)
+    threading.excepthook = hook
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
@@ -592,6 +595,16 @@ def test_the_default_pool_has_a_worker_per_core_that_ignores_ctrl_c(restore_hand
     one.shutdown()
 
 
+def _gone(pid):
+    """True once no process has `pid`: dead and reaped, by whoever reaps it (asking the
+    Process object is not enough: mutmut's runner reaps every child of its tests itself)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
 def test_a_stop_ends_the_default_pools_running_workers(restore_handlers):
     ex = sweep.pool(2)
 
@@ -669,16 +682,6 @@ def test_worker_init_ignores_ctrl_c_lets_sigterm_kill_and_watches_the_parent(
     assert started == [(sweep._watch_parent, (42, os.getppid()), True)]
 
 
-def _gone(pid):
-    """True once no process has `pid`: dead and reaped, by whoever reaps it (asking the
-    Process object is not enough: mutmut's runner reaps every child of its tests itself)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
-
-
 def _deaf(ready, finished):  # a worker that was forked but has not yet reached _worker_init
     signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGTERM])
     ready.set()
@@ -687,8 +690,9 @@ def _deaf(ready, finished):  # a worker that was forked but has not yet reached 
 
 
 def test_ending_the_pool_also_ends_a_worker_that_blocks_sigterm():
-    ready, finished = multiprocessing.get_context("fork").Event(), multiprocessing.Event()
-    deaf = multiprocessing.get_context("fork").Process(target=_deaf, args=(ready, finished))
+    fork = multiprocessing.get_context("fork")
+    ready, finished = fork.Event(), fork.Event()
+    deaf = fork.Process(target=_deaf, args=(ready, finished))
     deaf.start()
     ready.wait(10)
 
