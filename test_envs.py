@@ -598,9 +598,7 @@ def _check_stroke(ink, s, t, length):
 
 @pytest.mark.parametrize("length, theta", [(0.7, 0.3), (0.4, -2.0)])
 def test_render_draws_the_rod_to_scale_with_a_gray_pivot(length, theta):
-    env = Pendulum(length=length, render_mode="rgb_array")
-    env.state = (theta, 0.0)
-    frame = env.render()
+    frame = _env_frame("Pendulum", (theta, 0.0), length=length)
     rod, pivot = _coverage(frame, _C0, _GRAY_3)
     x, y, scale = _scene(frame, (-1.2 * length, 1.2 * length), (-1.2 * length, 1.2 * length))
     tip = (-length * math.sin(theta), length * math.cos(theta))         # θ counter-clockwise
@@ -613,9 +611,7 @@ def test_render_draws_the_rod_to_scale_with_a_gray_pivot(length, theta):
 
 @pytest.mark.parametrize("length, x_cart, theta", [(0.3, 1.0, 0.2), (2.0, -0.5, -0.1)])
 def test_render_draws_cart_track_and_pole_to_scale(length, x_cart, theta):
-    env = CartPole(length=length, render_mode="rgb_array")
-    env.state = (x_cart, 0.0, theta, 0.0)
-    frame = env.render()
+    frame = _env_frame("CartPole", (x_cart, 0.0, theta, 0.0), length=length)
     x, y, scale = _scene(frame, (-2.88, 2.88), (-0.3, 2.2 * length))  # x: ±1.2 x_threshold
     cart = np.all(frame < 60, axis=2)                                    # black
     edges = [x[cart].min(), x[cart].max(), y[cart].min(), y[cart].max()]
