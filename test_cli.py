@@ -61,11 +61,15 @@ def usage_error(argv, capsys):
     (["--settings", "pendulum"], "--settings"),
     (["--methods", "gail"], "--methods"),
     (["--quick", "--sensitivity"], "--sensitivity"),
+    (["--sensitivity", "--animations"], "--animations"),
+    (["--choices", "beta=3"], "--choices"),
+    (["--settings"], "--settings"),
+    (["--quick", "1"], "unrecognized arguments: 1"),       # a flag takes no value
 ])
 def test_bad_option_values_are_usage_errors_naming_the_option(argv, name, capsys, no_experts, tmp_path):
     methods = [] if "--methods" in argv else ["--methods", "random"]
     err = usage_error(argv + methods + ["--results-dir", str(tmp_path)], capsys)
-    assert name in err and "Traceback" not in err
+    assert name in err and "Traceback" not in err and err.startswith("usage: reproduce.py")
 
 
 @pytest.mark.parametrize("argv", [["--seed", "3"], ["--setting", "pendulum-length"], ["--quic"]])
@@ -97,15 +101,6 @@ def test_the_parser_reads_every_option_with_its_type():
     assert args.regenerate_experts and args.experts_only
     for flag in ("--quick", "--targets", "--animations"):
         assert getattr(cli.parser().parse_args([flag]), flag[2:])
-
-
-@pytest.mark.parametrize("argv", [["--quick", "--targets"], ["--sensitivity", "--animations"],
-                                  ["--settings", "pendulum"], ["--methods", "dqn"],
-                                  ["--choices", "beta=3"], ["--settings"], ["--quick", "1"]])
-def test_the_parser_refuses_what_the_options_do_not_allow(argv, capsys):
-    with pytest.raises(SystemExit):
-        cli.parser().parse_args(argv)
-    assert capsys.readouterr().err.startswith("usage: reproduce.py")
 
 
 def test_the_help_names_the_program_the_paper_and_each_default():
