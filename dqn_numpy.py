@@ -98,6 +98,12 @@ class DQNConfig:
     def __post_init__(self):
         _check_config(self)
 
+    @classmethod
+    def from_dict(cls, fields):
+        """The config whose ``dataclasses.asdict`` is ``fields`` (e.g. read back from JSON,
+        where the tuple ``hidden`` became a list)."""
+        return cls(**{**fields, "hidden": tuple(fields["hidden"])})
+
 
 class MLP:
     """ReLU multilayer perceptron; its weights are views into one flat parameter vector.
@@ -135,11 +141,16 @@ class MLP:
 
     def forward(self, x):
         """Outputs h_L (B, n_L) of inputs x (B, n_0); keeps [h_0..h_L] in ``h`` for backward."""
-        self.h = [x.astype(self.params.dtype, copy=False)]
+        h = x.astype(self.params.dtype, copy=False)
+        self.h = [h]
         for l, (W, b) in enumerate(zip(self.W, self.b)):
-            z = self.h[l] @ W + b                         # z_l = W_l h_{l−1} + b_l   (B, n_l)
-            self.h.append(np.maximum(z, 0.0) if l < len(self.W) - 1 else z)  # h_l = relu(z_l)
-        return self.h[-1]
+            z = h @ W                                     # z_l = W_l h_{l−1} + b_l   (B, n_l)
+            z += b
+            if l < len(self.W) - 1:
+                np.maximum(z, 0.0, out=z)                 # h_l = relu(z_l), in place
+            self.h.append(z)
+            h = z
+        return h
 
     def backward(self, dy):
         """dL/dparams (the ``grad`` vector, overwritten) from dL/dy (B, n_L), after forward."""
@@ -148,7 +159,8 @@ class MLP:
             np.matmul(self.h[l].T, g, out=self.dW[l])     # dL/dW_l = Σ_B dL/dz_l h_{l−1}ᵀ
             g.sum(axis=0, out=self.db[l])                 # dL/db_l = Σ_B dL/dz_l
             if l > 0:                                     # dL/dz_{l−1} = W_lᵀ dL/dz_l ⊙ 1[z>0]
-                g = (g @ self.W[l].T) * (self.h[l] > 0)   # (B, n_{l−1});  z > 0 ⇔ h > 0
+                g = g @ self.W[l].T                       # (B, n_{l−1})
+                np.multiply(g, self.h[l] > 0, out=g)      # z > 0 ⇔ h > 0
         return self.grad
 
 
@@ -175,17 +187,25 @@ class Adam:
         self.m = np.zeros_like(params)                    # m_0 = 0
         self.v = np.zeros_like(params)                    # v_0 = 0
         self.t = 0
+        self._step = np.empty_like(params)                # scratch: the step, then lr m̂
+        self._root = np.empty_like(params)                # scratch: √v̂ + ε
 
     def step(self, grad):
         """One update of ``params`` from the gradient ``grad`` (same shape)."""
         self.t += 1
+        step, root = self._step, self._root               # in place: no temporaries per step
         self.m *= self.beta1
-        self.m += (1.0 - self.beta1) * grad               # m_t = β1 m_{t−1} + (1 − β1) g
+        self.m += np.multiply(grad, 1.0 - self.beta1, out=step)    # m_t = β1 m_{t−1} + (1 − β1) g
         self.v *= self.beta2
-        self.v += (1.0 - self.beta2) * grad * grad        # v_t = β2 v_{t−1} + (1 − β2) g²
-        m_hat = self.m / (1.0 - self.beta1 ** self.t)     # bias corrections (m_0 = v_0 = 0)
-        v_hat = self.v / (1.0 - self.beta2 ** self.t)
-        self.params -= self.lr * m_hat / (np.sqrt(v_hat) + self.eps)
+        np.multiply(grad, 1.0 - self.beta2, out=step)
+        self.v += np.multiply(step, grad, out=step)                 # v_t = β2 v_{t−1} + (1 − β2) g²
+        np.divide(self.m, 1.0 - self.beta1 ** self.t, out=step)    # m̂_t (bias corrections:
+        np.divide(self.v, 1.0 - self.beta2 ** self.t, out=root)    # v̂_t   m_0 = v_0 = 0)
+        step *= self.lr
+        np.sqrt(root, out=root)
+        root += self.eps
+        step /= root
+        self.params -= step                                         # θ − lr m̂_t / (√v̂_t + ε)
         # SPEED (subnormal flush): a dead unit's moments decay into subnormal floats, ~100x
         # slower on x86, and m stays there (β1·m rounds to m); zeroing moves θ ≤ lr·thr/ε.
         if self.flush_every and self.t % self.flush_every == 0:
@@ -331,10 +351,13 @@ class DQNAgent:
         delta = q[rows, batch["action"]] - y                          # δ (B,)
         # ρ(δ) = c (δ − c/2) with c = ρ'(δ): Huber c = clip(δ, −κ, κ) gives δ²/2 for |δ| ≤ κ
         # and κ|δ| − κ²/2 beyond; mse c = δ gives δ²/2
-        c = np.clip(delta, -cfg.huber_delta, cfg.huber_delta) if cfg.loss == "huber" else delta
+        c = delta
+        if cfg.loss == "huber":                                       # clip(δ, −κ, κ)
+            c = np.minimum(np.maximum(delta, -cfg.huber_delta), cfg.huber_delta)
         dq = np.zeros_like(q)
         dq[rows, batch["action"]] = c / len(rows)                     # dL/dQ(s, ·): a only
-        return float(np.mean(c * (delta - 0.5 * c))), self.online.backward(dq)
+        loss = c * (delta - 0.5 * c)                                  # ρ(δ_i)   (B,)
+        return float(loss.sum() / len(loss)), self.online.backward(dq)
 
     def save(self, path):
         """Write the weights and the config to an .npz archive (no pickle); return its path.
@@ -352,9 +375,8 @@ class DQNAgent:
     def load(cls, path):
         """The agent written by ``save(path)`` (weights and config; empty replay, fresh Adam)."""
         with np.load(_npz_path(path), allow_pickle=False) as z:
-            cfg = json.loads(str(z["config"]))
-            agent = cls(int(z["obs_dim"]), int(z["n_actions"]),
-                        DQNConfig(**{**cfg, "hidden": tuple(cfg["hidden"])}))
+            config = DQNConfig.from_dict(json.loads(str(z["config"])))
+            agent = cls(int(z["obs_dim"]), int(z["n_actions"]), config)
             agent.online.params[...], agent.target.params[...] = z["online"], z["target"]
         return agent
 

@@ -238,12 +238,30 @@ class _Env:
         self._state, self._elapsed, self._ended = None, 0, "before reset()"
         self._figure = self._pose = None                # render's figure, made on first use
 
-    max_steps = property(lambda self: self._max_steps,
-                         doc="Truncation horizon (steps); None: never (TimeLimit's job).")
-    elapsed_steps = property(lambda self: self._elapsed, doc="Steps taken in this episode.")
-    n_actions = property(lambda self: int(self.action_space.n), doc="``action_space.n``.")
-    obs_dim = property(lambda self: self.observation_space.shape[0], doc="Observation length.")
-    unwrapped = property(lambda self: self, doc="The env itself, under any wrappers.")
+    @property
+    def max_steps(self):
+        """Truncation horizon (steps); None: never (TimeLimit's job)."""
+        return self._max_steps
+
+    @property
+    def elapsed_steps(self):
+        """Steps taken in this episode."""
+        return self._elapsed
+
+    @property
+    def n_actions(self):
+        """``action_space.n``."""
+        return int(self.action_space.n)
+
+    @property
+    def obs_dim(self):
+        """Observation length."""
+        return self.observation_space.shape[0]
+
+    @property
+    def unwrapped(self):
+        """The env itself, under any wrappers."""
+        return self
 
     @property
     def np_random(self):
@@ -412,16 +430,41 @@ class Pendulum(_Env):
         self.action_space = Discrete(len(self._torques))
         self.observation_space = Box([-1.0, -1.0, -self.max_speed], [1.0, 1.0, self.max_speed])
 
-    length = property(lambda self: self._length, doc="Rod length l (m).")
-    mass = property(lambda self: self._mass, doc="Rod mass m (kg).")
-    gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
-    torques = property(lambda self: self._torques, doc="Torque per action (N m), before the clip.")
-    version = property(lambda self: self._version, doc='Integrator order, "v0" or "v1".')
+    @property
+    def length(self):
+        """Rod length l (m)."""
+        return self._length
 
-    gravity_coefficient = property(lambda self: 3 * self._gravity / (2 * self._length),
-                                   doc="3g/(2l) (1/s²): θ̈ per unit sin θ.")
-    torque_coefficient = property(lambda self: 3.0 / (self._mass * self._length**2),
-                                  doc="3/(m l²) (1/(kg m²)): θ̈ per N m, 1 / inertia.")
+    @property
+    def mass(self):
+        """Rod mass m (kg)."""
+        return self._mass
+
+    @property
+    def gravity(self):
+        """Gravitational acceleration g (m/s²)."""
+        return self._gravity
+
+    @property
+    def torques(self):
+        """Torque per action (N m), before the clip."""
+        return self._torques
+
+    @property
+    def version(self):
+        """Integrator order, "v0" or "v1"."""
+        return self._version
+
+    @property
+    def gravity_coefficient(self):
+        """3g/(2l) (1/s²): θ̈ per unit sin θ."""
+        return 3 * self._gravity / (2 * self._length)
+
+    @property
+    def torque_coefficient(self):
+        """3/(m l²) (1/(kg m²)): θ̈ per N m, 1 / inertia."""
+        return 3.0 / (self._mass * self._length**2)
+
 
     def _transition(self, state, action):
         theta, theta_dot = state
@@ -529,13 +572,36 @@ class CartPole(_Env):
         high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
         self.observation_space = Box(-np.array(high), high)
 
-    length = property(lambda self: self._length, doc="HALF the pole length l (m).")
-    masscart = property(lambda self: self._masscart, doc="Cart mass m_c (kg).")
-    masspole = property(lambda self: self._masspole, doc="Pole mass m_p (kg).")
-    gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
+    @property
+    def length(self):
+        """HALF the pole length l (m)."""
+        return self._length
 
-    total_mass = property(lambda self: self._masspole + self._masscart, doc="M = m_c + m_p.")
-    polemass_length = property(lambda self: self._masspole * self._length, doc="m_p l (kg m).")
+    @property
+    def masscart(self):
+        """Cart mass m_c (kg)."""
+        return self._masscart
+
+    @property
+    def masspole(self):
+        """Pole mass m_p (kg)."""
+        return self._masspole
+
+    @property
+    def gravity(self):
+        """Gravitational acceleration g (m/s²)."""
+        return self._gravity
+
+    @property
+    def total_mass(self):
+        """M = m_c + m_p."""
+        return self._masspole + self._masscart
+
+    @property
+    def polemass_length(self):
+        """m_p l (kg m)."""
+        return self._masspole * self._length
+
 
     def _transition(self, state, action):
         x, x_dot, theta, theta_dot = state

@@ -138,11 +138,11 @@ def _to_atoms(seg, atoms, n):
     return np.bincount(flat, weights=seg.ravel(), minlength=len(seg) * n).reshape(len(seg), n)
 
 
-def _sliced_mean(one_d, theta, clouds):
-    """(1/K) Σ_k one_d([θ_k#μ for μ in clouds]) for a 1D function batched over directions."""
-    step = max(1, _CHUNK // (len(clouds) * sum(len(c) for c in clouds)))  # directions per chunk
-    chunks = range(0, len(theta), step)  # chunks of directions: the (chunk, L) arrays stay bounded
-    return sum(one_d([theta[k:k + step] @ c.T for c in clouds]).sum(axis=0) for k in chunks) / len(theta)
+def _direction_blocks(theta, clouds):
+    """θ (K, d) in blocks of rows whose projections of all `clouds` hold about _CHUNK values at
+    most, so memory stays bounded for long trajectories (the paper's sizes: one block)."""
+    step = max(1, _CHUNK // (len(clouds) * sum(len(c) for c in clouds)))  # directions per block
+    return [theta[k:k + step] for k in range(0, len(theta), step)]
 
 
 def sliced_w2_squared(agent, expert, theta):
@@ -164,7 +164,11 @@ def sliced_w2_squared(agent, expert, theta):
     True
     """
     agent, expert, theta = _check_sliced(agent, expert, theta)
-    return float(_sliced_mean(lambda uv: w2_1d_costs(*uv).sum(axis=1), theta, [agent, expert]))
+    total = 0.0
+    for block in _direction_blocks(theta, [agent, expert]):              # θ_k, (k, d) at a time
+        w2 = w2_1d_costs(block @ agent.T, block @ expert.T).sum(axis=1)  # (k,) W2²(θ_k#μ, θ_k#ν)
+        total += w2.sum()
+    return float(total / len(theta))                                     # (1/K) Σ_k
 
 
 def sliced_w2_costs(agent, expert, theta):
@@ -194,7 +198,10 @@ def sliced_w2_costs(agent, expert, theta):
     True
     """
     agent, expert, theta = _check_sliced(agent, expert, theta)
-    return _sliced_mean(lambda uv: w2_1d_costs(*uv), theta, [agent, expert])
+    costs = np.zeros(len(agent))                                         # (n,)
+    for block in _direction_blocks(theta, [agent, expert]):              # θ_k, (k, d) at a time
+        costs += w2_1d_costs(block @ agent.T, block @ expert.T).sum(axis=0)  # Σ_k c^(k)_t
+    return costs / len(theta)                                            # (1/K) Σ_k
 
 
 def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False):
@@ -292,17 +299,21 @@ def mw2_1d_costs(measures, weights=None, part="tuple"):
     True
     """
     vals, lam = _check_measures(measures, weights, part)
-    V = [np.atleast_2d(v) for v in vals]  # M arrays (K, n_p)
-    masses, ranks = _uniform_segments(tuple(v.shape[1] for v in V))  # (1, L), M (1, L): one for all rows
-    order = np.argsort(V[0], axis=1)  # rank -> atom of measure 0
-    S = [np.take_along_axis(V[0], order, 1)] + [np.sort(v, axis=1) for v in V[1:]]  # M sorted (K, n_p)
-    X = [np.take(s, r[0], axis=1) for s, r in zip(S, ranks)]  # M (K, L): tuple (x_0..x_P) of segment l
+    first, *rest = [np.atleast_2d(v) for v in vals]                     # (K, n_0), P arrays (K, n_p)
+    # the coupling of uniform measures depends on their sizes only: segment l, of mass w_l,
+    # couples the atoms of rank r_p(l) in every measure p (the same for every row)
+    masses, ranks = _uniform_segments((first.shape[1], *(x.shape[1] for x in rest)))
+    ranks = [r[0] for r in ranks]                                       # M arrays (L,)
+    atom = np.argsort(first, axis=1)[:, ranks[0]]                       # (K, L) measure 0's atom in l
+    X = [np.take_along_axis(first, atom, 1)]                            # (K, L) its values, and
+    X += [np.sort(x, axis=1)[:, r] for x, r in zip(rest, ranks[1:])]     # the others': M (K, L)
     if part == "tuple":
-        c = _barycentric(X, lam)  # (K, L) cost of each segment
+        c = _barycentric(X, lam)                                        # (K, L) cost of each segment
     else:
-        b = sum(w * x for w, x in zip(lam[1:], X[1:])) / (1 - lam[0])  # (K, L) experts' barycenter
-        c = lam[0] * (1 - lam[0]) * (X[0] - b) ** 2
-    return _to_atoms(masses * c, np.take(order, ranks[0][0], axis=1), V[0].shape[1]).reshape(np.shape(vals[0]))
+        b = sum(w * x for w, x in zip(lam[1:], X[1:])) / (1 - lam[0])    # (K, L) experts' barycenter
+        c = lam[0] * (1 - lam[0]) * (X[0] - b) ** 2                      # κ (x_0 − b)²
+    costs = _to_atoms(masses * c, atom, first.shape[1])                 # (K, n_0) Σ_{l ∋ i} w_l c_l
+    return costs.reshape(np.shape(vals[0]))
 
 
 def multimarginal_cost(measures, weights=None):
@@ -347,7 +358,11 @@ def sliced_mw2_squared(measures, theta, weights=None):
     clouds = _clouds(measures, "measures", minimum=2)
     theta = _directions(theta, clouds[0].shape[1])
     lam = _simplex(weights, len(clouds), "weights")
-    return float(_sliced_mean(lambda z: multimarginal_cost(z, lam), theta, clouds))
+    total = 0.0
+    for block in _direction_blocks(theta, clouds):                       # θ_k, (k, d) at a time
+        mw2 = multimarginal_cost([block @ x.T for x in clouds], lam)      # (k,) MW² per direction
+        total += mw2.sum()
+    return float(total / len(theta))                                     # (1/K) Σ_k
 
 
 def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
@@ -382,7 +397,12 @@ def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
     """
     agent, experts, theta = _check_sliced(agent, experts, theta, experts=True)
     lam = _weights_for(weights, len(experts) + 1, part)
-    return _sliced_mean(lambda z: mw2_1d_costs(z, lam, part), theta, [agent, *experts])
+    measures = [agent, *experts]
+    costs = np.zeros(len(agent))                                         # (n,)
+    for block in _direction_blocks(theta, measures):                     # θ_k, (k, d) at a time
+        projected = [block @ x.T for x in measures]                      # P + 1 arrays (k, T_p)
+        costs += mw2_1d_costs(projected, lam, part).sum(axis=0)          # Σ_k c^(k)_t
+    return costs / len(theta)                                            # (1/K) Σ_k
 
 
 def barycenter_w2_costs(agent, experts, theta, weights=None):

@@ -3,7 +3,7 @@
 Each panel is drawn by ``envs.Pendulum.draw`` or ``envs.CartPole.draw``, the drawing that
 ``env.render()`` returns as a frame, so an animation and a rendered frame show the same
 system. Written with matplotlib's animation module and its Pillow writer (Pillow comes with
-matplotlib). Test: ``pytest test_animations.py``.
+matplotlib). Test: ``pytest tests/test_animations.py``.
 """
 
 import os
@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 import envs
+from experiment import sweep
 
 
 def animate(trajectories, env_name, lengths, titles, path, fps=20, stride=2):
@@ -53,8 +54,8 @@ def animate(trajectories, env_name, lengths, titles, path, fps=20, stride=2):
         if traj.ndim != 2 or traj.shape[0] < 1 or traj.shape[1] != systems[i].obs_dim:
             raise ValueError(f"trajectories[{i}] must have shape (T, {systems[i].obs_dim}) "
                              f"with T >= 1, got shape {traj.shape}")
-    fps = envs._check_int("fps", fps, 1)     # the envs' integer check, shared
-    stride = envs._check_int("stride", stride, 1)
+    fps = sweep.check_int("fps", fps, 1)
+    stride = sweep.check_int("stride", stride, 1)
     n_frames = max(-(-len(traj) // stride) for traj in trajectories)   # ceil(T / stride)
 
     fig = Figure(figsize=(1.9 * len(systems), 2.1), dpi=60, layout="constrained")

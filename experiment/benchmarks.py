@@ -44,11 +44,10 @@ import numpy as np
 
 import dqn_numpy as dq
 import envs
-import cli
-import reproduce
 import smmotil
+from experiment import experts, figure3, runs
 
-OUTPUT = Path(__file__).resolve().parent / "figures" / "benchmarks.json"
+OUTPUT = figure3.FIGURES_DIR / "benchmarks.json"
 """Where `main` writes the table (next to the figures the README shows)."""
 BENCH_SEED = 0
 """Seed of every benchmark input (actions, states, directions, network)."""
@@ -360,8 +359,8 @@ SCALING_N = (10**2, 10**3, 10**4, 10**5)
 
 def _bench_mw2_scaling(sizes):
     """sliced_mw2_costs with unequal lengths (agent n, experts n+1..n+5; d=4, K=50): best wall
-    time of `sizes.repeats` calls (one at n = 10**5) and tracemalloc peak of a cold call
-    (coupling cache cleared), against n log n from the smallest n."""
+    time of `sizes.repeats` calls (one at n = 10**5) and tracemalloc peak of the first call,
+    against n log n from the smallest n."""
     import tracemalloc
     rows, base = [], None
     for n in [n for n in SCALING_N if sizes.repeats > 1 or n <= 10**3]:
@@ -369,14 +368,12 @@ def _bench_mw2_scaling(sizes):
         agent = rng.normal(size=(n, 4))
         experts = [rng.normal(size=(n + p, 4)) for p in range(1, 6)]
         theta = smmotil.sample_directions(50, 4, rng)
-        smmotil._uniform_segments.cache_clear()
         tracemalloc.start()
         smmotil.sliced_mw2_costs(agent, experts, theta)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         times = []
         for _ in range(1 if n >= 10**5 else sizes.repeats):
-            smmotil._uniform_segments.cache_clear()
             start = time.perf_counter()
             smmotil.sliced_mw2_costs(agent, experts, theta)
             times.append(time.perf_counter() - start)
@@ -404,12 +401,13 @@ def bench_end_to_end(sizes):
     read from ``figures/summary.json``, written by ``python reproduce.py``.
     """
     e = sizes.e2e_episodes  # the score windows shrink with a tiny run (smoke test)
-    config = reproduce.ExperimentConfig(episodes=e, final_window=min(30, e), moving_window=min(10, e))
-    _, wall, parts = _timed_shares(lambda: reproduce.imitate("smmotil", "pendulum-length", 0, config))
+    config = runs.ExperimentConfig(episodes=e, final_window=min(30, e), moving_window=min(10, e))
+    _, wall, parts = _timed_shares(lambda: runs.imitate("smmotil", "pendulum-length", 0, config))
     shares = ", ".join(f"{k} {100 * v / wall:.0f}%" for k, v in parts.items())
-    summary_path = reproduce.FIGURES_DIR / "summary.json"
-    n_runs = (len(reproduce.SETTINGS) * len(reproduce.METHODS)  # Figure 3: methods per setting,
-              + 2 * len(reproduce.CONTROLS)) * cli.FULL["seeds"]  # controls per env
+    summary_path = figure3.FIGURES_DIR / "summary.json"
+    seeds = 10  # the full reproduction's
+    n_runs = (len(experts.SETTINGS) * len(runs.METHODS)  # Figure 3: methods per setting,
+              + len(envs.PAPER_EXPERTS) * len(runs.CONTROLS)) * seeds  # controls per env
     per_run_budget = FULL_BUDGET_S * (os.cpu_count() or 1) / n_runs * sizes.e2e_episodes / 300
     rows = [{"item": f"one SMMOTIL imitation run, Pendulum, {sizes.e2e_episodes} episodes (s)",
              "ours_us": wall * 1e6, "peer_us": per_run_budget * 1e6,

@@ -1,6 +1,6 @@
 """Statistics of the experiment: per-seed scores, intervals, the verdicts and their tables.
 
-reproduce.py runs the experiment; this file turns its runs into what the README reports.
+experiment/figure3.py runs the experiment; this file turns its runs into what the README reports.
 Every interval is a percentile bootstrap over seeds with each group resampled on its own
 (the seeds of SCOTIL and SMMOTIL are independent replicates, so no pairing is assumed).
 
@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-METHODS = ("scotil", "smmotil")
-"""The two imitation methods whose difference SMMOTIL − SCOTIL every verdict reads."""
+from experiment import sweep
+from experiment.runs import METHODS
+
 
 SCORES = {
     "final": "mean true return of the last `final_window` episodes (where the run ends up)",
@@ -33,7 +34,7 @@ def moving_average(x, window):
     >>> moving_average([1.0, 3.0, 5.0, 7.0], 2).tolist()
     [1.0, 2.0, 4.0, 6.0]
     """
-    window = _check_int("window", window, 1)
+    window = sweep.check_int("window", window, 1)
     x = np.asarray(x, dtype=np.float64)
     c = np.concatenate(([0.0], np.cumsum(x)))
     idx = np.arange(1, len(x) + 1)
@@ -326,12 +327,3 @@ def format_sensitivity(study):
         lines.append(f"\n{study['n_cells']} cells at {study['confidence']:.0%}: chance alone "
                      f"makes about {study['expected_by_chance']:.1f} of them significant.")
     return "\n".join(lines)
-
-
-def _check_int(name, value, minimum):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int >= {minimum}, got {value!r} "
-                        f"({type(value).__name__})")
-    if value < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
-    return int(value)

@@ -23,9 +23,9 @@ import numpy as np
 
 import dqn_numpy
 import envs
-import sweep
+from experiment import sweep
 
-DATA_DIR = Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 """Cached expert demonstrations (committed)."""
 
 SETTINGS = {
@@ -61,13 +61,6 @@ class ExpertConfig:
         sweep.check_choice("pendulum_version", self.pendulum_version, envs.PENDULUM_VERSIONS)
 
 
-def _make_env(env_name, params, pendulum_version=None):
-    """One environment of the experiment, with the chosen Pendulum step order."""
-    if env_name == "Pendulum":
-        return envs.make(env_name, version=pendulum_version, **params)
-    return envs.make(env_name, **params)
-
-
 def expert_params(setting):
     """Constructor parameters of the five experts of one setting (Table 1, via envs)."""
     return envs.expert_params(*SETTINGS[sweep.check_choice("setting", setting, SETTINGS)])
@@ -89,8 +82,9 @@ def train_expert(env_name, params, config=None):
     """
     config = ExpertConfig() if config is None else config
     start = time.perf_counter()
-    env = _make_env(env_name, params, config.pendulum_version)
-    eval_env = _make_env(env_name, params, config.pendulum_version)
+    version = {"version": config.pendulum_version} if env_name == "Pendulum" else {}
+    env = envs.make(env_name, **params, **version)
+    eval_env = envs.make(env_name, **params, **version)
     best = None
     for seed in config.seeds:
         _, agent = dqn_numpy.train(env, dqn_numpy.DQNConfig(seed=seed), config.episodes,

@@ -4,7 +4,7 @@ input is refused naming the argument."""
 import numpy as np
 import pytest
 
-from animations import animate
+from experiment.animations import animate
 
 PIL = pytest.importorskip("PIL.Image", reason="Pillow comes with matplotlib")
 

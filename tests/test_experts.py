@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import envs
-import experts
+from experiment import experts
 
 
 def quiet(line):

@@ -1,19 +1,19 @@
-"""Tests of benchmarks.py and experiments.ipynb: the table's structure; the notebook runs."""
+"""Tests of experiment/benchmarks.py (the table's structure) and experiments.ipynb (it runs)."""
 
 import math
 from pathlib import Path
 
 import pytest
 
-_REPO = Path(__file__).resolve().parent
+_REPO = Path(__file__).resolve().parent.parent
 
 
 # =========================================================================================
-# 5. benchmarks.py and experiments.ipynb
+# experiment/benchmarks.py and experiments.ipynb
 # =========================================================================================
 @pytest.mark.slow
 def test_benchmark_table_has_a_finite_positive_ratio_for_every_measured_peer():
-    import benchmarks
+    from experiment import benchmarks
 
     rows = benchmarks.run(tiny=True)
     items = [r["item"] for r in rows]

@@ -6,7 +6,7 @@ and animations of the experts and agents.
                                       barycenter (SMMOTIL's)? plus the four-expert ablation
     make_animations                -- GIFs of the experts and of trained agents
 
-Each study goes through reproduce.make_task and sweep.run_tasks, so its runs are saved,
+Each study goes through runs.make_task and sweep.run_tasks, so its runs are saved,
 resumed and reused exactly like Figure 3's (the default cells reuse the full runs).
 """
 
@@ -19,11 +19,10 @@ from pathlib import Path
 import numpy as np
 
 import dqn_numpy
-import figures
-import reproduce as rp
+import envs
 import smmotil
-import stats
-import sweep
+from experiment import experts, figures, runs, stats, sweep
+from experiment.figure3 import FIGURES_DIR, RESULTS_DIR, Sweep, prepared
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,9 +59,9 @@ SENSITIVITY_SEEDS = 6
 """Seeds per cell of the sensitivity study."""
 
 
-def run_sensitivity(settings=tuple(rp.SETTINGS), choices=tuple(SENSITIVITY),
+def run_sensitivity(settings=tuple(experts.SETTINGS), choices=tuple(SENSITIVITY),
                     seeds=SENSITIVITY_SEEDS, episodes=None, executor=None, workers=None,
-                    results_dir=rp.RESULTS_DIR / "full", figures_dir=None, config=None,
+                    results_dir=RESULTS_DIR / "full", figures_dir=None, config=None,
                     expert_sets=None, progress=print):
     """SMMOTIL − SCOTIL of the final score with each Choice applied alone to `config`.
 
@@ -71,22 +70,24 @@ def run_sensitivity(settings=tuple(rp.SETTINGS), choices=tuple(SENSITIVITY),
     make significant. Writes ``sensitivity.json`` to results_dir and figures_dir (default:
     results_dir) and ``sensitivity.png``. Returns that dict.
     """
-    settings = sweep.check_names("settings", settings, rp.SETTINGS)
+    settings = sweep.check_names("settings", settings, experts.SETTINGS)
     choices = sweep.check_names("choices", choices, SENSITIVITY)
-    with rp.prepared(settings, seeds, config, episodes, executor, workers, progress,
-                     results_dir, figures_dir, expert_sets) as (seeds, base, results_dir,
-                                                               figures_dir, expert_sets):
+    args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
+                 results_dir=results_dir, figures_dir=figures_dir, config=config,
+                 expert_sets=expert_sets, progress=progress)
+    with prepared(settings, args) as sw:
+        seeds, base, expert_sets = sw.seeds, sw.config, sw.expert_sets
         start = time.perf_counter()
         cells_of = [(c, g) for c in choices for g in settings
-                    if rp.SETTINGS[g][0] in SENSITIVITY[c].envs]
+                    if experts.SETTINGS[g][0] in SENSITIVITY[c].envs]
         tasks = {}
         for c, g in cells_of:
             cfg = dataclasses.replace(base, **SENSITIVITY[c].changes)
-            for m in rp.METHODS:
+            for m in runs.METHODS:
                 for s in seeds:
-                    tasks[c, g, m, s] = rp.make_task(g, m, s, cfg, expert_sets[g])
-        results, failures, computed = sweep.run_tasks(tasks, results_dir, executor, workers,
-                                                      progress, rp._final_score(base))
+                    tasks[c, g, m, s] = runs.make_task(g, m, s, cfg, expert_sets[g])
+        results, failures, computed = sweep.run_tasks(tasks, sw.results_dir, sw.executor, sw.workers,
+                                                      sw.progress, runs.final_score(base))
         if failures:
             raise RuntimeError("runs failed: " + "; ".join(map(str, failures)))
         rng = np.random.default_rng(np.random.SeedSequence([len(seeds), base.bootstrap_samples]))
@@ -97,17 +98,17 @@ def run_sensitivity(settings=tuple(rp.SETTINGS), choices=tuple(SENSITIVITY),
                     continue
                 key = SENSITIVITY[c].score
                 score = {m: [np.mean(results[c, g, m, s][key][-base.final_window:])
-                             for s in seeds] for m in rp.METHODS}
+                             for s in seeds] for m in runs.METHODS}
                 cells[g][c] = stats.study_cell(score["scotil"], score["smmotil"], base, rng)
         n_cells, by_chance = stats.mark_holm(cells, 1.0 - base.confidence)
         study = {"choices": {c: SENSITIVITY[c].means for c in choices}, "seeds": seeds,
                  "config": sweep.canonical(dataclasses.asdict(base)), "cells": cells,
                  "n_cells": n_cells, "confidence": base.confidence,
                  "expected_by_chance": by_chance,
-                 "code": sweep.source_digests(rp._code_files()),
+                 "code": sweep.code_digests(runs.code_files("smmotil")),
                  "computed_runs": computed, "seconds": time.perf_counter() - start}
-        sweep.write_json(study, (results_dir, figures_dir), "sensitivity.json")
-        figures.plot_sensitivity(study, figures_dir)
+        sweep.write_json(study, (sw.results_dir, sw.figures_dir), "sensitivity.json")
+        figures.plot_sensitivity(study, sw.figures_dir)
     return study
 
 
@@ -156,8 +157,8 @@ def _nearness_verdict(test):
     return "no significant difference (mechanism not supported)"
 
 
-def run_targets(settings=tuple(rp.SETTINGS), seeds=10, episodes=None, executor=None,
-                workers=None, results_dir=rp.RESULTS_DIR / "full", figures_dir=None,
+def run_targets(settings=tuple(experts.SETTINGS), seeds=10, episodes=None, executor=None,
+                workers=None, results_dir=RESULTS_DIR / "full", figures_dir=None,
                 config=None, expert_sets=None, progress=print):
     """Where each imitating agent ends: per panel, the mixture–barycenter distance; per run,
     the final agent's greedy states (saved with the run) to the mixture and to the
@@ -165,34 +166,33 @@ def run_targets(settings=tuple(rp.SETTINGS), seeds=10, episodes=None, executor=N
     and the nearness verdict. Then the ablation: cartpole-mass without its degenerate
     expert, both methods, and its Figure 3 verdict. Saved runs are reused (the runs of the
     full reproduction, by default). Writes ``targets.json`` and ``targets.png``."""
-    settings = sweep.check_names("settings", settings, rp.SETTINGS)
-    with rp.prepared(settings, seeds, config, episodes, executor, workers, progress,
-                     results_dir, figures_dir, expert_sets) as (seeds, config, results_dir,
-                                                               figures_dir, expert_sets):
+    settings = sweep.check_names("settings", settings, experts.SETTINGS)
+    args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
+                 results_dir=results_dir, figures_dir=figures_dir, config=config,
+                 expert_sets=expert_sets, progress=progress)
+    with prepared(settings, args) as sw:
+        seeds, config, expert_sets = sw.seeds, sw.config, sw.expert_sets
         start = time.perf_counter()
         panels = dict(expert_sets)
         ablate, left_out = DEGENERATE
         if ablate in settings:
             full = expert_sets[ablate]
             keep = [i for i in range(len(full.states)) if i != left_out]
-            panels[ablate + "-4experts"] = rp.ExpertSet(
+            panels[ablate + "-4experts"] = experts.ExpertSet(
                 ablate, tuple(full.states[i] for i in keep), tuple(full.meta[i] for i in keep))
         tasks = {}
         for name, expert_set in panels.items():
-            for m in rp.METHODS:
+            for m in runs.METHODS:
                 for s in seeds:
-                    task = rp.make_task(expert_set.setting, m, s, config, expert_set)
-                    if name != expert_set.setting:
-                        task = dataclasses.replace(task, name=task.name.replace(
-                            expert_set.setting, name, 1))
-                    tasks[name, m, s] = task
-        results, failures, computed = sweep.run_tasks(tasks, results_dir, executor, workers,
-                                                      progress, rp._final_score(config))
+                    tasks[name, m, s] = runs.make_task(expert_set.setting, m, s, config,
+                                                       expert_set, name=name)
+        results, failures, computed = sweep.run_tasks(tasks, sw.results_dir, sw.executor, sw.workers,
+                                                      sw.progress, runs.final_score(config))
         if failures:
             raise RuntimeError("runs failed: " + "; ".join(map(str, failures)))
         rng = np.random.default_rng(np.random.SeedSequence([len(seeds), 20]))
-        out = {"seeds": seeds, "draws": TARGET_DRAWS, "greedy_seeds": list(rp.GREEDY_SEEDS),
-               "panels": {}, "code": sweep.source_digests(rp._code_files())}
+        out = {"seeds": seeds, "draws": TARGET_DRAWS, "greedy_seeds": list(runs.GREEDY_SEEDS),
+               "panels": {}, "code": sweep.code_digests(runs.code_files("smmotil"))}
         for name, expert_set in panels.items():
             demos = list(expert_set.states)
             entry = {"experts": len(demos),
@@ -202,7 +202,7 @@ def run_targets(settings=tuple(rp.SETTINGS), seeds=10, episodes=None, executor=N
                                             for e in demos],
                      "runs": {}}
             delta = {}
-            for m in rp.METHODS:
+            for m in runs.METHODS:
                 d = [target_distances(results[name, m, s]["greedy_states"], demos, rng)
                      for s in seeds]
                 delta[m] = np.array([x["barycenter"] - x["mixture"] for x in d])
@@ -217,7 +217,7 @@ def run_targets(settings=tuple(rp.SETTINGS), seeds=10, episodes=None, executor=N
             test["verdict"] = _nearness_verdict(test)
             entry["smmotil_minus_scotil_bary_minus_mix"] = test
             final = {m: [np.mean(results[name, m, s]["return"][-config.final_window:])
-                         for s in seeds] for m in rp.METHODS}
+                         for s in seeds] for m in runs.METHODS}
             score = stats.bootstrap_difference(final["smmotil"], final["scotil"],
                                                config.bootstrap_samples, config.confidence, rng)
             score["verdict"] = stats.claim_verdict(score)
@@ -225,8 +225,8 @@ def run_targets(settings=tuple(rp.SETTINGS), seeds=10, episodes=None, executor=N
             out["panels"][name] = entry
         out["computed_runs"] = computed
         out["seconds"] = time.perf_counter() - start
-        sweep.write_json(out, (results_dir, figures_dir), "targets.json")
-        figures.plot_targets(out, figures_dir)
+        sweep.write_json(out, (sw.results_dir, sw.figures_dir), "targets.json")
+        figures.plot_targets(out, sw.figures_dir)
     return out
 
 
@@ -256,7 +256,7 @@ ANIMATED = ("pendulum-length", "cartpole-length")
 """The panels whose experts and trained agents are animated."""
 
 
-def make_animations(figures_dir=rp.FIGURES_DIR, settings=ANIMATED, seed=0, config=None,
+def make_animations(figures_dir=FIGURES_DIR, settings=ANIMATED, seed=0, config=None,
                     progress=print, expert_sets=None):
     """GIFs of the five experts of each panel and of a trained SCOTIL and SMMOTIL agent.
 
@@ -268,22 +268,22 @@ def make_animations(figures_dir=rp.FIGURES_DIR, settings=ANIMATED, seed=0, confi
     """
     import animations
 
-    config = rp.ExperimentConfig() if config is None else config
+    config = runs.ExperimentConfig() if config is None else config
     written = {}
-    for setting in sweep.check_names("settings", list(settings), rp.SETTINGS):
-        env_name, key = rp.SETTINGS[setting]
-        expert_set = (rp.load_experts(setting) if expert_sets is None
+    for setting in sweep.check_names("settings", list(settings), experts.SETTINGS):
+        env_name, key = experts.SETTINGS[setting]
+        expert_set = (experts.load_experts(setting) if expert_sets is None
                       else expert_sets[setting])
         lengths = [m["params"]["length"] for m in expert_set.meta]
         path = Path(figures_dir) / f"experts_{setting}.gif"
         written[path] = animations.animate(list(expert_set.states), env_name, lengths,
                                            [f"{key} = {m['params'][key]}" for m in expert_set.meta],
                                            path)
-        agent_params = rp.envs.PAPER_EXPERTS[env_name]["agent"]
-        env = rp._make_env(env_name, agent_params, config.pendulum_version)
+        agent_params = envs.PAPER_EXPERTS[env_name]["agent"]
+        env = envs.make(env_name, **agent_params, version=config.pendulum_version)
         trajectories = []
-        for method in rp.METHODS:
-            _, agent = rp.imitate(method, setting, seed, config, expert_set)
+        for method in runs.METHODS:
+            _, agent = runs.imitate(method, setting, seed, config, expert_set)
             states, ret = dqn_numpy.rollout(env, agent.greedy_action, seed=config.episodes)
             trajectories.append(states)
             progress(f"{setting} {method}: trained, greedy return {ret:.1f}")

@@ -1,6 +1,6 @@
 """The figures: Figure 3 of the paper, the sensitivity forest plot, the targets scatter.
 
-Each function takes the JSON-ready dict that reproduce.py or studies.py saved (so a figure
+Each function takes the JSON-ready dict that figure3.py or studies.py saved (so a figure
 can be redrawn from `figures/*.json` without rerunning anything; `load_saved` reads one)
 and returns a matplotlib Figure; given a folder, it also writes the PNG there atomically.
 """
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-import sweep
+from experiment import sweep
 
 STYLE = {"smmotil": ("SMMOTIL", "C0", "-"), "scotil": ("SCOTIL", "C1", "-"),
          "true_reward_matched": ("DQN on true reward, matched scale", "k", "-"),
@@ -35,7 +35,7 @@ def load_saved(path, command, code_files=()):
                          f"with `{command}`") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path} is damaged (not a JSON object); recreate it with `{command}`")
-    today = sweep.source_digests(code_files)
+    today = sweep.code_digests(code_files)
     changed = sorted(k for k, v in data.get("code", {}).items() if today.get(k, v) != v)
     if changed:
         print(f"note: {path.name} was computed with other code ({', '.join(changed)} changed "

@@ -10,15 +10,16 @@ import numpy as np
 import pytest
 
 import dqn_numpy as dq
-import experts
-import figures
-import reproduce as rp
+from experiment import experts
+from experiment import figures
+from experiment import figure3, runs
+import reproduce
 import smmotil
-import stats
-import studies
-import sweep
+from experiment import stats
+from experiment import studies
+from experiment import sweep
 
-TINY = rp.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
+TINY = runs.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
 
 
 SETS = {"pendulum-length": experts.random_expert_set("pendulum-length", steps=60)}
@@ -53,14 +54,14 @@ READS = {  # choice: the methods whose runs it changes
 def test_every_sensitivity_choice_is_listed_with_the_methods_it_changes():
     assert set(READS) == set(studies.SENSITIVITY)
     for name, choice in studies.SENSITIVITY.items():
-        assert set(choice.changes) <= {f.name for f in dataclasses.fields(rp.ExperimentConfig)}
+        assert set(choice.changes) <= {f.name for f in dataclasses.fields(runs.ExperimentConfig)}
         assert choice.score in ("return", "imitation_return")
         assert set(choice.envs) <= {"Pendulum", "CartPole"}
 
 
 def _history(config, method):
     demos = SETS["pendulum-length"]
-    history, _ = rp.run(rp.run_spec("pendulum-length", method, 0, config, demos), demos.states)
+    history, _ = runs.run(runs.run_spec("pendulum-length", method, 0, config, demos), demos.states)
     return history
 
 
@@ -71,13 +72,13 @@ def _same(a, b):
 @pytest.mark.parametrize("name", list(studies.SENSITIVITY))
 def test_a_sensitivity_choice_changes_the_key_and_output_of_exactly_its_runs(name, monkeypatch):
     versions = []
-    real = rp._make_env
+    real = runs._make_env
     monkeypatch.setattr(rp, "_make_env", lambda e, p, v=None: versions.append(v) or real(e, p, v))
     base = dataclasses.replace(TINY, episodes=1, final_window=1, moving_window=1,
                                dqn=dq.DQNConfig(learning_starts=10**6))
     cell = dataclasses.replace(base, **studies.SENSITIVITY[name].changes)
-    for method in rp.METHODS:
-        keys = [sweep.result_file("r", rp.make_task("pendulum-length", method, 0, c,
+    for method in runs.METHODS:
+        keys = [sweep.result_file("r", runs.make_task("pendulum-length", method, 0, c,
                                                     SETS["pendulum-length"])) for c in (base, cell)]
         assert (keys[0] != keys[1]) == (method in READS[name]), (name, method)
         versions.clear()
@@ -149,7 +150,7 @@ def test_a_cell_compares_the_final_window_of_its_score(tmp_path, no_plots):
                                                  np.mean(f["imitation_return"][-2:])))
     cells = study["cells"]["pendulum-length"]
     for i, name in ((0, "default"), (1, "imitation reward")):
-        for m in rp.METHODS:
+        for m in runs.METHODS:
             assert cells[name][f"{m}_mean"] == pytest.approx(np.mean([x[i] for x in saved[m]]))
 
 
@@ -225,14 +226,14 @@ def test_a_tiny_targets_study_reuses_the_figure_3_runs(tmp_path, no_plots, monke
     monkeypatch.setattr(studies, "TARGET_DRAWS", 1)
     monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: None)
     config = dataclasses.replace(TINY, episodes=2, final_window=2)
-    rp.run_experiment(["pendulum-length"], list(rp.METHODS), 2, executor=CountingExecutor(),
+    figure3.run_experiment(["pendulum-length"], list(runs.METHODS), 2, executor=CountingExecutor(),
                       results_dir=tmp_path, config=config, expert_sets=SETS, progress=quiet)
     with CountingExecutor() as ex:
         out = studies.run_targets(["pendulum-length"], 2, executor=ex, results_dir=tmp_path,
                                   config=config, expert_sets=SETS, progress=quiet)
     assert ex.submitted == []
     entry = out["panels"]["pendulum-length"]
-    assert entry["experts"] == 5 and set(entry["runs"]) == set(rp.METHODS)
+    assert entry["experts"] == 5 and set(entry["runs"]) == set(runs.METHODS)
     for r in entry["runs"].values():
         assert len(r["to_mixture"]) == 2 and r["ci_low"] <= r["bary_minus_mix_mean"] <= r["ci_high"]
     assert json.loads((tmp_path / "targets.json").read_text())["seeds"] == [0, 1]
@@ -245,7 +246,7 @@ def test_the_targets_ablation_runs_both_methods_without_the_degenerate_expert(tm
                                                                               monkeypatch):
     monkeypatch.setattr(studies, "TARGET_DRAWS", 1)
     made = []
-    real = rp.make_task
+    real = runs.make_task
     monkeypatch.setattr(rp, "make_task", lambda *a: made.append(a) or real(*a))
     sets = {"cartpole-mass": experts.random_expert_set("cartpole-mass", steps=30, seed=2)}
     config = dataclasses.replace(TINY, episodes=2, final_window=2, scotil_atoms=50)
@@ -269,7 +270,7 @@ def test_the_targets_ablation_runs_both_methods_without_the_degenerate_expert(tm
         assert list(expert_set.meta) == [full.meta[i] for i in kept]
     entry = outs[0]["panels"]["cartpole-mass-4experts"]
     assert entry["experts"] == 4 and len(entry["experts_to_mixture"]) == 4
-    assert set(entry["runs"]) == set(rp.METHODS)
+    assert set(entry["runs"]) == set(runs.METHODS)
     for r in entry["runs"].values():   # per run d(barycenter) − d(mixture), then its mean
         gaps = np.subtract(r["to_barycenter"], r["to_mixture"])
         assert r["bary_minus_mix_mean"] == pytest.approx(gaps.mean(), abs=1e-12)
@@ -284,7 +285,7 @@ def test_a_study_whose_run_crashes_names_the_run_and_writes_nothing(study, tmp_p
         if spec["method"] == "smmotil" and spec["seed"] == 1:
             raise ArithmeticError("no reward")
         return real(spec, *demonstrations)
-    real = rp.run
+    real = runs.run
     monkeypatch.setattr(rp, "run", crash)
     call = {"sensitivity": lambda **k: studies.run_sensitivity(["pendulum-length"], ["default"],
                                                                2, **k),

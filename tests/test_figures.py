@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-import figures
+from experiment import figures
 
 slow = pytest.mark.slow
 
@@ -26,10 +26,12 @@ def test_a_json_of_other_code_is_loaded_with_a_note_naming_the_changed_file(tmp_
     code = tmp_path / "mod.py"
     code.write_text("x = 1\n")
     path = tmp_path / "summary.json"
-    path.write_text(json.dumps({"code": figures.sweep.source_digests([code]), "n": 3}))
+    path.write_text(json.dumps({"code": figures.sweep.code_digests([code]), "n": 3}))
+    assert figures.load_saved(path, "cmd", [code])["n"] == 3
+    code.write_text("x = 1  # a comment changes no result\n")
     assert figures.load_saved(path, "cmd", [code])["n"] == 3
     assert capsys.readouterr().out == ""
-    code.write_text("x = 2\n")
+    code.write_text("x = 22\n")
     assert figures.load_saved(path, "cmd", [code])["n"] == 3
     assert "mod.py changed" in capsys.readouterr().out
 

@@ -8,16 +8,18 @@ result only when its spec is equal, the source files it was computed with are un
 and every array has its expected dtype and shape and is finite. SWEEP.md (beside this
 file) describes the behaviour a user sees; the tests of test_sweep.py check each promise.
 
-    atomic_write, canonical, digest, source_digests   -- files and digests
+    atomic_write, canonical, digest, code_digests     -- files and digests
     Task, result_file, load_result, run_tasks         -- the saved-run cache
     pool, lock, interruptible, Interrupted            -- pool, one sweep per folder, signals
 """
 
 from __future__ import annotations
 
+import ast
 import concurrent.futures
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import numbers
@@ -80,10 +82,32 @@ def digest(value, length=16):
     return hashlib.sha256(text.encode()).hexdigest()[:length]
 
 
-def source_digests(paths):
-    """{file name: SHA-256 of its bytes} for each source file a task runs: a saved result
-    is reused only while every one of them is byte for byte the file it was made with."""
-    return {Path(p).name: hashlib.sha256(Path(p).read_bytes()).hexdigest()[:16] for p in paths}
+def code_digests(paths):
+    """{file name: digest of its code} for each source file a task runs: a saved result is
+    reused only while every one of them has the code it was made with.
+
+    The digest is of the file's syntax tree without its docstrings (``ast.dump``), so a
+    change that cannot change a result (a comment, a docstring, blank lines, line breaks)
+    keeps the digest, and any change to the code changes it.
+    """
+    return {Path(p).name: _code_digest(*_stamp(p)) for p in paths}
+
+
+def _stamp(path):
+    path = Path(path).resolve()
+    stat = path.stat()
+    return path, stat.st_mtime_ns, stat.st_size
+
+
+@functools.lru_cache(maxsize=64)  # one parse per file and version, not one per task
+def _code_digest(path, mtime_ns, size):
+    tree = ast.parse(path.read_bytes(), filename=str(path))
+    for node in ast.walk(tree):  # drop every bare string statement: docstrings do nothing
+        body = getattr(node, "body", None)
+        if isinstance(body, list):
+            node.body = [n for n in body if not (isinstance(n, ast.Expr) and isinstance(
+                n.value, ast.Constant) and isinstance(n.value.value, str))] or [ast.Pass()]
+    return hashlib.sha256(ast.dump(tree).encode()).hexdigest()[:16]
 
 
 # ---------------------------------------------------------------------------------------
@@ -102,7 +126,7 @@ class Task:
     spec: dict
     """Everything the result depends on, as plain data; its digest names the saved file."""
     code: dict
-    """source_digests of the files `fn` runs; a changed file makes the saved result stale."""
+    """code_digests of the files `fn` runs; changed code makes the saved result stale."""
     arrays: dict
     """name -> (numpy dtype str, shape) of every array the result must hold, e.g.
     {"return": ("float64", (300,))}, None for a free dimension; checked exactly when a
@@ -151,9 +175,11 @@ def load_result(path, task):
 
 
 def _why_stale(results_dir, task):
-    """When a task's file is missing: the source files that changed since an earlier result
-    of the same spec was saved (e.g. "smmotil.py changed"), or None if there is none."""
-    for old in sorted(Path(results_dir).glob(f"{task.name}__*.npz")):
+    """When a task's file is missing: the source files whose code changed since the most
+    recent result of the same spec was saved (e.g. "smmotil.py changed"), or None."""
+    older = sorted(Path(results_dir).glob(f"{task.name}__*.npz"),
+                   key=lambda p: p.stat().st_mtime_ns, reverse=True)
+    for old in older:
         try:
             with np.load(old, allow_pickle=False) as f:
                 saved = json.loads(str(f["meta"]))
@@ -161,8 +187,7 @@ def _why_stale(results_dir, task):
             continue
         if saved.get("spec") == canonical(task.spec) and isinstance(saved.get("code"), dict):
             changed = sorted(k for k in task.code if saved["code"].get(k) != task.code[k])
-            if changed:
-                return ", ".join(changed) + " changed"
+            return ", ".join(changed) + " changed" if changed else None
     return None
 
 
@@ -203,11 +228,13 @@ def run_tasks(tasks, results_dir, executor=None, workers=None, progress=print, s
             continue
         if reason == "missing":
             reason = _why_stale(results_dir, task)
-        if reason is not None:
-            progress(f"recomputing {task.name}: {reason}")
-        todo[key] = task
+        todo[key] = (task, reason)
     progress(f"{len(first)} runs: {len(first) - len(todo)} already saved, {len(todo)} to "
              f"compute, in {results_dir}")
+    for task, reason in todo.values():
+        if reason is not None:
+            progress(f"recomputing {task.name}: {reason}")
+    todo = {key: task for key, (task, _) in todo.items()}
     start = time.perf_counter()
     done = 0
 

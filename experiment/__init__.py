@@ -1,0 +1,17 @@
+"""The experiment of the paper and its machinery: what `python reproduce.py` runs.
+
+The method files stand at the repository's root (smmotil.py, envs.py, dqn_numpy.py); this
+package composes them into the paper's experiment. Read it in this order:
+
+    runs.py        one run: ExperimentConfig, a DQN on imitation rewards or a control
+    figure3.py     Figure 3: every panel, method and seed, then the summary and the figure
+    experts.py     the Table 1 experts: training, demonstrations, the cache in data/
+    stats.py       bootstrap intervals, the verdicts, Holm's correction, the tables
+    figures.py     the plots, drawn from the saved JSON
+    studies.py     the sensitivity study, the targets study, the animations
+    animations.py  the GIF writer
+    sweep.py       saved runs, digests, the pool, the lock, clean stops (knows nothing of the paper)
+    benchmarks.py  speed beside Gymnasium, POT and PyTorch: `python -m experiment.benchmarks`
+
+Nothing is re-exported here: import the module you need (`from experiment import runs`).
+"""

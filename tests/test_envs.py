@@ -1,0 +1,696 @@
+"""Tests of envs.py: agreement with Gymnasium step by step, Gymnasium's checker, registry and
+wrappers, spaces, seeding, episode ends, rendering and bad input."""
+
+import math
+import re
+import subprocess
+import sys
+import warnings
+
+import matplotlib
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+import envs
+from envs import CartPole, PAPER_EXPERTS, Pendulum, expert_params, make
+
+GYM_REASON = "gymnasium is the test-only oracle for the physics (pip install gymnasium)"
+TOL = 1e-9
+WIDE_TORQUES = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)   # beyond ±2: the actuator clip acts
+REWARD_MIN = -(math.pi**2 + 0.1 * 8.0**2 + 0.001 * 2.0**2)    # -16.2736044, Pendulum's worst
+IDS = ["smmotil/CartPole-v1", "smmotil/Pendulum-v0", "smmotil/Pendulum-v1"]
+
+
+def all_params(name):
+    """The agent, the ten Table 1 experts and the agent under another gravity (CartPole: and
+    another pole mass), as constructor keywords: every parameter takes a non-default value."""
+    agent = PAPER_EXPERTS[name]["agent"]
+    out = [dict(agent)] + [p for varied in PAPER_EXPERTS[name]["experts"]
+                           for p in expert_params(name, varied)]
+    out.append({**agent, "gravity": 9.81 if name == "Pendulum" else 12.0})
+    return out + ([{**agent, "masspole": 0.5}] if name == "CartPole" else [])
+
+
+PENDULUM_PARAMS, CARTPOLE_PARAMS = all_params("Pendulum"), all_params("CartPole")
+
+
+def started(name, **params):
+    env = make(name, **params)
+    env.reset(seed=0)
+    return env
+
+
+def gymnasium():
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    envs.register_gymnasium()   # this file imported envs before gymnasium
+    return gym
+
+
+# ---- Gymnasium 1.4's classic-control envs as oracles ----
+def gym_pendulum(gym, version, length, mass, gravity=10.0):
+    """Gymnasium's Pendulum-v1, or for "v0" its step reordered as gym <= 0.20's: the angle
+    moves with the UNCLIPPED speed. (Old gym wrote sin(θ + π) with a minus; the same function,
+    kept as sin θ: rounding θ + π at large θ moves rewards by 3e-9, and the ORDER is tested.)"""
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv, angle_normalize
+
+    class OldGymPendulumV0(PendulumEnv):
+        def step(self, u):
+            th, thdot = self.state
+            g, m, l, dt = self.g, self.m, self.l, self.dt
+            u = np.clip(u, -self.max_torque, self.max_torque)[0]
+            costs = angle_normalize(th) ** 2 + 0.1 * thdot**2 + 0.001 * (u**2)
+            newthdot = thdot + (3 * g / (2 * l) * np.sin(th) + 3.0 / (m * l**2) * u) * dt
+            newth = th + newthdot * dt
+            self.state = np.array([newth, np.clip(newthdot, -self.max_speed, self.max_speed)])
+            return self._get_obs(), -costs, False, False, {}
+
+    raw = (PendulumEnv if version == "v1" else OldGymPendulumV0)(g=gravity)
+    raw.l, raw.m = length, mass    # read on every step: nothing derived to refresh
+    return gym.wrappers.TimeLimit(raw, max_episode_steps=200)
+
+
+def gym_cartpole(gym, length, masscart, masspole=0.1, gravity=9.8):
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+    raw = CartPoleEnv()
+    raw.length, raw.masscart, raw.masspole, raw.gravity = length, masscart, masspole, gravity
+    # CartPoleEnv caches these in __init__; without this the assignments above are stale
+    raw.total_mass, raw.polemass_length = masspole + masscart, masspole * length
+    return gym.wrappers.TimeLimit(raw, max_episode_steps=200)
+
+
+def side_by_side(ours, theirs, policy, their_action, min_steps):
+    """Run both envs on the same actions, episode k seeded k, until ``min_steps`` steps,
+    asserting they agree at every step; return (state, action, reward, terminated, truncated)
+    per step."""
+    rows, episode = [], 0
+    while len(rows) < min_steps:
+        ours.reset(seed=episode)
+        theirs.reset(seed=episode)
+        assert ours.state == tuple(theirs.unwrapped.state)
+        done = False
+        while not done:
+            action = policy(ours.state, episode)
+            obs, reward, terminated, truncated, _ = ours.step(action)
+            their_obs, their_reward, *their_flags, _ = theirs.step(their_action(action))
+            assert [terminated, truncated] == their_flags
+            np.testing.assert_allclose(ours.state, theirs.unwrapped.state, rtol=0, atol=TOL)
+            assert abs(reward - float(their_reward)) < TOL
+            np.testing.assert_allclose(obs, their_obs, rtol=1e-6, atol=1e-6)  # theirs: float32
+            rows.append((ours.state, action, reward, terminated, truncated))
+            done = terminated or truncated
+        episode += 1
+    return rows
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+@pytest.mark.parametrize("params", PENDULUM_PARAMS, ids=str)
+def test_pendulum_equals_gymnasium_step_by_step(params, version):
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    rng = np.random.default_rng(12345)
+
+    def policy(state, episode):   # odd episodes bang-bang: pumps |θ̇| into the ±8 clip
+        return (WIDE_TORQUES.index(3.0 if state[1] >= 0 else -3.0) if episode % 2
+                else int(rng.integers(len(WIDE_TORQUES))))
+    rows = side_by_side(Pendulum(**params, torques=WIDE_TORQUES, version=version),
+                        gym_pendulum(gym, version, **params), policy,
+                        lambda action: [WIDE_TORQUES[action]], 4 * 200)
+    assert len(rows) == 4 * 200 and not any(row[3] for row in rows)
+    assert all(REWARD_MIN <= row[2] <= 0.0 for row in rows)
+    assert any(abs(state[1]) == 8.0 for state, *_ in rows)             # the speed clip acts
+    assert any(abs(WIDE_TORQUES[row[1]]) > 2.0 for row in rows)       # the torque clip acts
+
+
+@pytest.mark.parametrize("params", CARTPOLE_PARAMS, ids=str)
+def test_cartpole_equals_gymnasium_step_by_step(params):
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    rng = np.random.default_rng(54321)
+
+    def policy(state, episode):   # odd episodes a linear controller: the agent's truncate
+        x, x_dot, theta, theta_dot = state
+        return (int(theta + 0.5 * theta_dot + 0.05 * x + 0.1 * x_dot > 0) if episode % 2
+                else int(rng.integers(2)))
+    rows = side_by_side(CartPole(**params), gym_cartpole(gym, **params), policy,
+                        lambda action: action, 1200)
+    assert all(row[2] == 1.0 for row in rows) and any(row[3] for row in rows)
+    assert any(row[4] for row in rows) or params != PAPER_EXPERTS["CartPole"]["agent"]
+
+
+def test_pendulum_v0_and_v1_differ_only_when_the_speed_clip_acts():
+    clipped, free = [], []
+    for version in ("v0", "v1"):
+        env = Pendulum(length=0.3, version=version)   # short rod, full torque: clip hit soon
+        env.state = (math.pi, 0.0)
+        clipped.append([env.step(4)[0] for _ in range(50)])
+        env = Pendulum(version=version)               # small swing, no torque: |θ̇| << 8
+        env.state = (0.5, 0.0)
+        free.append([env.step(2)[0] for _ in range(200)])
+    assert np.max(np.abs(np.subtract(*clipped))) > 0.1
+    assert np.max(np.abs(np.subtract(*free))) == 0.0
+
+
+START_OPTIONS = {"Pendulum": [None, {"x_init": 0.1, "y_init": 0.0}, {"y_init": 3.0}],
+                 "CartPole": [None, {"low": -0.2, "high": 0.1}, {"high": 0.0}]}
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_reset_starts_and_observation_bounds_equal_gymnasiums(name):
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+    ours, theirs = make(name), (PendulumEnv if name == "Pendulum" else CartPoleEnv)()
+    for options in START_OPTIONS[name]:
+        for seed in (0, 9, 2**31 + 5):
+            ours.reset(seed=seed, options=options)
+            theirs.reset(seed=seed, options=options)
+            np.testing.assert_array_equal(ours.state, theirs.state)
+            ours.reset(options=options)   # unseeded resets continue the Generator in both
+            theirs.reset(options=options)
+            np.testing.assert_array_equal(ours.state, theirs.state)
+    space, their_space = ours.observation_space, theirs.observation_space
+    assert space.shape == their_space.shape and space.dtype == np.float64
+    # Gymnasium stores float32 bounds: ours rounded to float32 equal them exactly
+    assert np.array_equal(space.high.astype(np.float32), their_space.high)
+    assert np.array_equal(space.low.astype(np.float32), their_space.low)
+
+
+# ---- Spaces ----
+def test_space_samples_equal_gymnasiums_for_the_same_seed():
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    inf = math.inf   # Box coordinates bounded, unbounded, bounded below only, above only
+    low = [-1.0, 2.0, -inf, -inf, 0.5, 0.0, -3.0, -inf, -inf, -inf, -inf]
+    high = [1.0, 3.0, inf, inf, inf, inf, inf, 2.0, 0.0, -1.0, 5.0]
+    for ours, theirs in ((envs.Discrete(5), gym.spaces.Discrete(5)),
+                         (envs.Discrete(3, start=-1), gym.spaces.Discrete(3, start=-1)),
+                         (envs.Box(low, high), gym.spaces.Box(np.array(low), np.array(high),
+                                                              dtype=np.float64))):
+        assert ours.seed(42) == theirs.seed(42) == 42
+        for _ in range(50):
+            np.testing.assert_array_equal(ours.sample(), theirs.sample())
+    samples = np.array([ours.sample() for _ in range(500)])
+    assert all(ours.contains(x) for x in samples) and samples[:, 0].min() < -0.9
+
+
+def test_contains_equals_gymnasiums():
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    for x in [0, 1, True, np.int64(1), np.array(1), np.uint8(0), 2, -1, 1.0, np.bool_(True),
+              "1", None, np.array([1]), np.float64(1.0)]:
+        assert envs.Discrete(2).contains(x) == gym.spaces.Discrete(2).contains(x), x
+        assert envs.Discrete(3, start=-1).contains(x) == gym.spaces.Discrete(
+            3, start=-1).contains(x), x
+    ours = envs.Box([-1.0, 0.0], [1.0, 1.0])
+    theirs = gym.spaces.Box(np.array([-1.0, 0.0]), np.array([1.0, 1.0]), dtype=np.float64)
+    for x in [[0.0, 0.5], np.zeros(2), np.zeros(2, np.float32), [0, 0], [2.0, 0.0], [0.0],
+              np.zeros(3), "ab", [None, 0.0], ["0.5", "1"], np.zeros(2, complex)]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # Gymnasium warns when it casts a list
+            assert ours.contains(x) == theirs.contains(x), x
+
+
+def test_spaces_attributes_equality_and_repr():
+    space = envs.Discrete(3, start=-1)
+    assert (space.n, space.start, space.shape, space.dtype) == (3, -1, (), np.int64)
+    assert repr(space) == "Discrete(3, start=-1)" and repr(envs.Discrete(2)) == "Discrete(2)"
+    assert space == envs.Discrete(3, start=-1) != envs.Discrete(3) != envs.Discrete(4)
+    space.seed(0)
+    assert sorted({space.sample() for _ in range(100)}) == [-1, 0, 1]
+    box = CartPole().observation_space
+    assert repr(box).startswith("Box([-4.8 ") and repr(box).endswith("inf], (4,), float64)")
+    assert box == CartPole().observation_space != Pendulum().observation_space
+    assert box != envs.Box(box.low, box.high * 2) and box != box.low.tolist()
+    assert box != envs.Box(np.append(box.low, 0.0), np.append(box.high, 0.0))
+    assert envs.Box([0.0], [1.0]) != envs.Box([-1.0], [1.0]) and envs.Discrete(2) != 2
+    box = envs.Box([0, -1], [1, 2])   # integer bounds become float64; the box is closed
+    assert (box.low.dtype, box.high.dtype, box.dtype, box.shape) == (np.float64,) * 3 + ((2,),)
+    assert box.contains(box.low) and box.contains(box.high) and box.contains([0.5, 0.0])
+    assert not box.contains([0.5, 2.5]) and not box.contains([-0.1, 0.0])
+
+
+def test_space_seed_returns_the_seed_none_draws_one_and_samples_repeat():
+    space = envs.Discrete(3)
+    drawn = space.seed()
+    assert isinstance(drawn, int) and drawn > 2**32
+    first = [space.sample() for _ in range(20)]
+    assert space.seed(drawn) == drawn and [space.sample() for _ in range(20)] == first
+    for name, n in (("Pendulum", 5), ("CartPole", 2)):
+        space = make(name).action_space
+        draws = [(space.seed(s), [space.sample() for _ in range(300)])[1] for s in (7, 7, 8)]
+        assert draws[0] == draws[1] != draws[2]
+        assert sorted(set(draws[0])) == list(range(n)) and {type(a) for a in draws[0]} == {int}
+
+
+def test_step_accepts_exactly_the_actions_action_space_contains_as_ints():
+    env, plain = Pendulum(), Pendulum()
+    for action in (0, 4, np.int64(2), np.array(3), True, -1, 5, 1.0, np.bool_(True), "1", None):
+        env.state = plain.state = (1.0, 0.5)
+        try:
+            obs, reward = env.step(action)[:2]
+        except (TypeError, ValueError):   # refused: the episode did not advance
+            assert not env.action_space.contains(action), action
+            assert env.state == (1.0, 0.5) and env.elapsed_steps == 0
+            continue
+        assert env.action_space.contains(action), action
+        assert (obs.tolist(), reward) == ((o := plain.step(int(action)))[0].tolist(), o[1])
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_observations_stay_in_the_space_and_rewards_in_their_bounds(name):
+    env, space = make(name), make(name).observation_space
+    obs, _ = env.reset(seed=0)
+    inside, rewards = [space.contains(obs)], []
+    for t in range(400):   # Pendulum: bang-bang pumps |θ̇| to the ±8 clip
+        obs, reward, terminated, truncated, _ = env.step(
+            (4 if obs[2] >= 0 else 0) if name == "Pendulum" else t % 2)
+        inside, rewards = inside + [space.contains(obs)], rewards + [reward]
+        obs = env.reset()[0] if terminated or truncated else obs
+    assert all(inside) and len(inside) == 401
+    assert all(REWARD_MIN <= r <= 0.0 if name == "Pendulum" else r == 1.0 for r in rewards)
+    outside = np.where(np.isfinite(space.high), space.high * 1.001, 0.0)
+    assert not space.contains(outside) and not space.contains(-outside)
+    assert not space.contains(np.zeros(len(space.high) + 1))
+
+
+def test_pendulum_rewards_reach_both_bounds_and_the_speed_bound_exactly():
+    env = Pendulum()
+    env.state = (math.pi, 8.0)                   # hanging down at full speed, full torque
+    assert env.step(4)[1] == pytest.approx(REWARD_MIN, abs=1e-12)
+    env.state = (0.0, 0.0)                       # upright at rest, no torque
+    assert env.step(2)[1] == 0.0 and round(REWARD_MIN, 7) == -16.2736044
+    short = Pendulum(length=0.3)
+    short.state = (math.pi, 0.0)
+    speeds = [short.step(4)[0][2] for _ in range(40)]
+    assert max(speeds) == short.observation_space.high[2] == 8.0
+
+
+def test_n_actions_obs_dim_metadata_spec_and_unwrapped():
+    for env, n, dim, fps in ((Pendulum(), 5, 3, 20), (Pendulum(torques=WIDE_TORQUES), 7, 3, 20),
+                             (CartPole(), 2, 4, 50)):
+        assert (env.n_actions, env.action_space.n, env.obs_dim) == (n, n, dim)
+        assert env.observation_space.shape == (dim,) and env.observation_space.dtype == float
+        assert type(env.n_actions) is int
+        assert env.metadata == {"render_modes": ["human", "rgb_array"], "render_fps": fps}
+        assert env.spec is None and env.unwrapped is env and env.render_mode is None
+
+
+# ---- A real gymnasium.Env: gymnasium.make, check_env, the registry, wrappers ----
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_check_env_passes_with_only_the_infinite_bound_warnings(env_id):
+    gym = gymnasium()
+    from gymnasium.utils.env_checker import check_env
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(gym.make(env_id, length=1.2).unwrapped)
+    # not counted: matplotlib's "non-interactive" (Agg), gym.make's "Pendulum-v0 is old"
+    messages = [str(w.message) for w in caught if w.category is not DeprecationWarning
+                and "non-interactive" not in str(w.message)]
+    expected = 2 if "CartPole" in env_id else 0   # x_dot, theta_dot unbounded, as Gymnasium's
+    assert len(messages) == expected and all("infinity" in m for m in messages)
+
+
+def play(env, seed, n_steps):
+    """(state..., reward, terminated, truncated) after each step; the action is random three
+    steps in ten, else a linear controller on the state."""
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    out = []
+    for _ in range(n_steps):
+        state = np.array(env.unwrapped.state)
+        action = int(rng.integers(2)) if rng.random() < 0.3 else int(
+            np.dot([0.05, 0.1, 1.0, 0.5][:len(state)], state) > 0)
+        _, reward, terminated, truncated, _ = env.step(action)
+        out.append((*env.unwrapped.state, float(reward), terminated, truncated))
+        if terminated or truncated:
+            env.reset()
+    return out
+
+
+@pytest.mark.parametrize("env_id, params", [(IDS[0], {})] + [
+    (env_id, {key: values[0]}) for env_id in IDS
+    for key, values in PAPER_EXPERTS[env_id[8:-3]]["experts"].items()], ids=str)
+def test_gymnasium_make_builds_a_gymnasium_env_equal_to_envs_make(env_id, params):
+    gym, name = gymnasium(), env_id[8:-3]
+    env = gym.make(f"envs:{env_id}", **params)   # with each Table 1 parameter
+    assert isinstance(env.unwrapped, gym.Env) and isinstance(env.unwrapped, getattr(envs, name))
+    assert all(getattr(env.unwrapped, key) == value for key, value in params.items())
+    assert env.spec.max_episode_steps == (500 if name == "CartPole" else 200)
+    extra = {"torques": (-2.0, 2.0)} if name == "Pendulum" else {}   # ±2: the speed clip acts
+    ours = play(gym.make(env_id, **params, **extra), 3, 600 if extra else 1500)
+    version = {"version": env_id[-2:]} if extra else {}
+    plain = make(name, **params, **extra, **version, max_steps=env.spec.max_episode_steps)
+    assert ours == play(plain, 3, 600 if extra else 1500)
+    assert any(row[-1] for row in ours) or params   # truncation reached (TimeLimit's)
+    assert name == "Pendulum" or any(row[-2] for row in ours)
+
+
+def test_gymnasium_wrappers_record_return_truncate_and_collect_frames():
+    gym = gymnasium()
+    env = gym.wrappers.RenderCollection(gym.wrappers.RecordEpisodeStatistics(
+        gym.make("smmotil/Pendulum-v1", render_mode="rgb_array", max_episode_steps=7)))
+    env.reset(seed=0)
+    rewards, truncated = [], False
+    while not truncated:
+        _, reward, _, truncated, info = env.step(4)
+        rewards.append(reward)
+    assert info["episode"]["l"] == 7 and info["episode"]["r"] == pytest.approx(sum(rewards))
+    frames = env.render()
+    assert len(frames) == 8 and frames[0].shape == (500, 500, 3) and frames[0].dtype == np.uint8
+
+
+def test_register_gymnasium_registers_the_ids_once_with_gymnasiums_limits_and_spaces():
+    gym = gymnasium()
+    entry = gym.spec(IDS[0]).entry_point
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        envs.register_gymnasium()              # again: no warning, the registration stays
+    assert gym.spec(IDS[0]).entry_point is entry
+    for env_id in IDS:
+        del gym.registry[env_id]               # registered again below, from scratch
+    envs.register_gymnasium()
+    specs = [gym.spec(env_id) for env_id in IDS]
+    assert [(s.max_episode_steps, s.reward_threshold, s.kwargs) for s in specs] == [
+        (500, 475.0, {"max_steps": None}), (200, None, {"version": "v0", "max_steps": None}),
+        (200, None, {"version": "v1", "max_steps": None})]
+    for env_id, cls in zip(IDS, (CartPole, Pendulum, Pendulum)):
+        env, ours = gym.make(env_id).unwrapped, cls()
+        assert (type(env).__name__, type(env).__doc__) == (cls.__name__, cls.__doc__)
+        assert env.action_space == gym.spaces.Discrete(ours.n_actions)
+        assert env.observation_space == gym.spaces.Box(
+            ours.observation_space.low, ours.observation_space.high, dtype=np.float64)
+
+
+def run_python(code):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=envs.__file__.rsplit("/", 1)[0] or ".", check=True,
+                          timeout=120).stdout
+
+
+def test_import_envs_never_imports_gymnasium():
+    code = "import envs, sys; assert 'gymnasium' not in sys.modules; print(envs.make('CartPole'))"
+    assert run_python(code).startswith("CartPole(length=0.5")
+
+
+def test_gymnasium_make_module_form_imports_and_registers_envs():
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    code = ("import gymnasium; env = gymnasium.make('envs:smmotil/CartPole-v1', length=1.2); "
+            "print(env.unwrapped.length, env.unwrapped.max_steps)")
+    assert run_python(code).split() == ["1.2", "None"]
+
+
+# ---- Seeding, episodes, state, parameters ----
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_same_seed_gives_identical_trajectories(name):
+    a, b, c = (play(make(name), seed, 500) for seed in (3, 3, 4))
+    assert a == b != c
+
+
+def test_env_generator_is_made_on_first_use_and_kept_by_unseeded_resets():
+    env = CartPole()
+    rng = env.np_random
+    assert isinstance(rng, np.random.Generator) and env.np_random is rng
+    env.reset()
+    assert env.np_random is rng
+    env.reset(seed=1)
+    assert env.np_random is not rng
+    # the seeded reset drew the 4 start components; the Generator continues after them
+    assert np.array_equal(env.np_random.random(3), np.random.default_rng(1).random(7)[4:])
+    env.np_random = np.random.default_rng(5)       # Gymnasium lets a Generator be assigned
+    env.reset()
+    assert env.state == tuple(np.random.default_rng(5).uniform(-0.05, 0.05, 4).tolist())
+
+
+def test_reset_options_move_the_start_box_and_a_refused_reset_changes_nothing():
+    env = CartPole()
+    starts = np.array([env.reset(seed=s, options={"low": 0.1, "high": 0.3})[0] for s in range(50)])
+    assert starts.min() >= 0.1 and starts.max() <= 0.3 and starts.max() > 0.25
+    assert env.reset(seed=0, options={"low": 0.1, "high": 0.1})[0].tolist() == [0.1] * 4
+    state, rng = env.state, env.np_random
+    with pytest.raises(ValueError):
+        env.reset(seed=1, options={"low": 1.0, "high": 0.0})
+    assert env.state == state and env.np_random is rng
+    pend = Pendulum()
+    assert pend.reset(seed=0, options={"x_init": 0.0, "y_init": 0.0})[0].tolist() == [1, 0, 0]
+    assert abs(pend.reset(seed=0, options=None)[0][2]) <= 1.0
+
+
+def longest_episode(env, state, depth):
+    """Most steps any action sequence of length <= depth lasts from ``state`` (the
+    terminating step counted); exhaustive search."""
+    best = 0
+    for action in range(env.n_actions if depth else 0):
+        env.state = state
+        terminated = env.step(action)[2]
+        best = max(best, 1 if terminated else 1 + longest_episode(env, env.state, depth - 1))
+    return best
+
+
+def test_cartpole_masscart_0001_one_push_spins_the_pole_and_no_episode_passes_step_2():
+    env, zero = CartPole(masscart=0.001), (0.0, 0.0, 0.0, 0.0)
+    env.state = zero
+    assert env.step(1)[1:3] == (1.0, False) and round(env.state[3], 1) == -11.5
+    assert longest_episode(CartPole(masscart=0.001), zero, depth=8) == 2
+    assert longest_episode(CartPole(masscart=1.0), zero, depth=8) == 8   # the agent's cart
+
+
+@pytest.mark.parametrize("name, dim, n_state", [("Pendulum", 3, 2), ("CartPole", 4, 4)])
+def test_observations_are_fresh_float64_arrays_and_states_tuples_of_floats(name, dim, n_state):
+    env = make(name)
+    obs, info = env.reset(seed=0)
+    assert (obs.dtype, obs.shape, env.obs_dim, info) == (np.float64, (dim,), dim, {})
+    obs, reward, terminated, truncated, info = env.step(0)
+    assert (obs.dtype, obs.shape, type(reward), type(terminated), type(truncated), info) == (
+        np.float64, (dim,), float, bool, bool, {})
+    before = env.state
+    obs[:] = 99.0   # the caller owns the array: the env state must not change
+    assert env.state == before and len(before) == len(env.STATE_NAMES) == n_state
+    env.state = np.arange(n_state)   # an assigned state is kept as plain floats
+    assert env.state == tuple(range(n_state)) and {type(v) for v in env.state} == {float}
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_truncation_at_max_steps_then_step_raises_until_reset(name):
+    with pytest.raises(RuntimeError, match=r"before reset\(\)"):
+        make(name).step(0)
+    env = make(name, max_steps=5)
+    env.state = (0.0,) * len(env.STATE_NAMES)   # CartPole: 5 steps from rest stay inside
+    assert [env.step(0)[2:4] for _ in range(5)] == [(False, False)] * 4 + [(False, True)]
+    assert env.elapsed_steps == 5
+    with pytest.raises(RuntimeError, match="truncated at step 5"):
+        env.step(0)
+    env.reset()
+    assert env.elapsed_steps == 0 and env.step(0)[3] is False
+    one = make(name, max_steps=1)
+    one.state = (0.0,) * len(one.STATE_NAMES)
+    assert one.step(0)[3] is True and one.max_steps == 1
+
+
+def test_cartpole_termination_is_strict_at_both_thresholds_and_step_then_raises():
+    env = CartPole()
+    x_max, theta_max = env.x_threshold, env.theta_threshold_radians
+    assert (x_max, theta_max) == (2.4, 12 * 2 * math.pi / 360)
+    flags = []
+    for x, theta in [(x_max, 0.0), (-x_max, 0.0), (0.0, theta_max), (0.0, -theta_max),
+                     (x_max + 1e-12, 0.0), (0.0, -theta_max - 1e-12)]:
+        env.state = (x, 0.0, theta, 0.0)   # at rest: the step leaves x and θ exactly in place
+        flags.append(env.step(0)[2:4])
+    assert flags == [(False, False)] * 4 + [(True, False)] * 2
+    with pytest.raises(RuntimeError, match="terminated at step 1"):
+        env.step(1)
+    env.reset(seed=0)
+    assert env.step(1)[2:4] == (False, False)
+
+
+def test_derived_quantities_follow_parameters():
+    env, pend = CartPole(length=1.2, masscart=5.0, masspole=0.2), Pendulum(length=0.5, mass=2.0)
+    assert (env.total_mass, env.polemass_length) == pytest.approx((5.2, 0.24), abs=1e-15)
+    assert (pend.torque_coefficient, pend.gravity_coefficient) == pytest.approx((6.0, 30.0))
+
+
+@pytest.mark.parametrize("env, text", [
+    (Pendulum(), "Pendulum(length=1.0, mass=1.0, gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, "
+                 "2.0), max_steps=200, version='v1')"),
+    (Pendulum(length=0.5, max_steps=7, version="v0"), "Pendulum(length=0.5, mass=1.0, "
+     "gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=7, version='v0')"),
+    (CartPole(), "CartPole(length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, max_steps=200)"),
+    (CartPole(masspole=0.5, gravity=0.5, max_steps=None),
+     "CartPole(length=0.5, masscart=1.0, masspole=0.5, gravity=0.5, max_steps=None)")])
+def test_repr_lists_every_parameter_and_the_defaults_are_gymnasiums(env, text):
+    assert repr(env) == text
+
+
+def test_paper_experts_table_is_table_1():
+    assert PAPER_EXPERTS == {
+        "Pendulum": {"agent": {"length": 1.0, "mass": 1.0},
+                     "experts": {"length": (0.3, 0.5, 1.2, 1.5, 1.7),
+                                 "mass": (0.1, 0.6, 1.2, 1.8, 2.0)}},
+        "CartPole": {"agent": {"length": 0.5, "masscart": 1.0},
+                     "experts": {"length": (0.1, 0.3, 1.2, 1.5, 2.0),
+                                 "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}}}
+    assert expert_params("CartPole", "masscart")[0] == {"length": 0.5, "masscart": 0.001}
+    assert len(PENDULUM_PARAMS) == 12 and len(CARTPOLE_PARAMS) == 13
+    expert_params("Pendulum", "mass")[0]["length"] = 2.0   # a fresh dict: the table stays
+    assert PAPER_EXPERTS["Pendulum"]["agent"]["length"] == 1.0
+
+
+# ---- Rendering: render() draws with draw(), whose pose is in metres ----
+def frame(name, state, **params):
+    env = make(name, render_mode="rgb_array", **params)
+    env.state = state
+    return env.render()
+
+
+def blue_column(image):
+    """Mean column of the rod's "C0"-blue pixels, as a fraction of the frame width."""
+    return np.nonzero((image[:, :, 2] > 150) & (image[:, :, 0] < 100))[1].mean() / image.shape[1]
+
+
+def test_render_rgb_array_frames_have_frame_size_and_follow_the_state():
+    assert Pendulum.frame_size == (500, 500) and CartPole.frame_size == (600, 400)
+    others = {"figure.dpi": 40, "figure.figsize": (2.0, 3.0), "lines.linewidth": 9.0,
+              "lines.linestyle": ":", "lines.markersize": 20.0, "lines.solid_capstyle": "butt"}
+    for name, state in (("Pendulum", (0.4, 0.0)), ("CartPole", (0.5, 0.0, 0.1, 0.0))):
+        image = frame(name, state)
+        assert image.dtype == np.uint8 and image.shape == make(name).frame_size[::-1] + (3,)
+        with matplotlib.rc_context(others):    # matplotlib's defaults change nothing
+            np.testing.assert_array_equal(frame(name, state), image)
+    # θ counter-clockwise: θ = +π/2 puts the rod tip on the left, θ = -π/2 on the right
+    assert blue_column(frame("Pendulum", (math.pi / 2, 0.0))) < 0.4
+    assert blue_column(frame("Pendulum", (-math.pi / 2, 0.0))) > 0.6
+    env = started("CartPole", render_mode="rgb_array")
+    first = env.render()
+    for t in range(10):
+        env.step(t % 2)
+    assert not np.array_equal(first, env.render())
+    env.close()
+    env.close()
+    assert env.render().shape == (400, 600, 3)   # a closed env draws again on demand
+
+
+@pytest.mark.parametrize("length, theta", [(0.7, 0.3), (0.4, -2.0)])
+def test_pendulum_draw_puts_the_rod_tip_at_length_from_the_pivot(length, theta):
+    ax = Figure().add_subplot()
+    rod, = Pendulum(length=length).draw(ax)(np.array([math.cos(theta), math.sin(theta), 0.0]))
+    tip = (-length * math.sin(theta), length * math.cos(theta))     # θ counter-clockwise
+    np.testing.assert_allclose(rod.get_xydata(), [(0.0, 0.0), tip], atol=1e-12)
+    assert (rod.get_color(), rod.get_linewidth(), rod.get_solid_capstyle()) == ("C0", 4, "round")
+    assert [line.get_xydata().tolist() for line in ax.lines if line is not rod] == [[[0, 0]]]
+    assert ax.get_xlim() == ax.get_ylim() == pytest.approx((-1.2 * length, 1.2 * length))
+
+
+@pytest.mark.parametrize("length, x_cart, theta", [(0.3, 1.0, 0.2), (2.0, -0.5, -0.1)])
+def test_cartpole_draw_puts_the_cart_at_x_and_the_pole_tip_2_l_away(length, x_cart, theta):
+    ax = Figure().add_subplot()
+    cart, pole = CartPole(length=length).draw(ax)(np.array([x_cart, 0.0, theta, 0.0]))
+    assert (cart.get_x(), cart.get_y(), cart.get_width(), cart.get_height()) == pytest.approx(
+        (x_cart - 0.2, -0.12, 0.4, 0.24))                             # 0.4 m x 0.24 m at (x, 0)
+    tip = (x_cart + 2 * length * math.sin(theta), 2 * length * math.cos(theta))
+    np.testing.assert_allclose(pole.get_xydata(), [(x_cart, 0.0), tip], atol=1e-12)
+    assert (pole.get_color(), pole.get_linewidth()) == ("C0", 4)
+    track = [np.asarray(line.get_ydata()).tolist() for line in ax.lines if line is not pole]
+    assert track == [[0.0, 0.0]]                                     # the track at y = 0
+    assert ax.get_xlim() == pytest.approx((-2.88, 2.88))             # ±1.2 x_threshold
+    assert ax.get_ylim() == pytest.approx((-0.3, 2.2 * length))
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_render_refuses_without_render_mode_or_before_reset(name):
+    with pytest.raises(RuntimeError, match=r"\brender_mode\b"):
+        started(name).render()
+    with pytest.raises(RuntimeError, match=r"\breset\b"):
+        make(name, render_mode="rgb_array").render()
+
+
+@pytest.mark.parametrize("name, fps", [("Pendulum", 20), ("CartPole", 50)])
+def test_render_human_shows_each_reset_and_step_in_a_window_close_closes(name, fps,
+                                                                        monkeypatch):
+    import matplotlib.pyplot as plt
+    pauses, before = [], set(plt.get_fignums())
+    monkeypatch.setattr(plt, "pause", pauses.append)
+    env = make(name, render_mode="human")
+    with matplotlib.rc_context({"figure.dpi": 40, "figure.figsize": (2.0, 3.0)}):
+        env.reset(seed=0)                              # reset draws, as Gymnasium's
+    assert env.step(0)[3] is False and env.render() is None
+    assert pauses == [1 / fps] * 3                     # each frame shown for 1 / fps
+    (number,) = set(plt.get_fignums()) - before
+    window = plt.figure(number)
+    assert window.dpi == 100
+    assert tuple(window.get_size_inches() * 100) == pytest.approx(env.frame_size)
+    other = plt.figure()                               # the current figure is not the env's
+    env.close()
+    env.close()
+    make(name, render_mode="human").close()            # nothing drawn: others stay open
+    assert not plt.fignum_exists(number) and plt.fignum_exists(other.number)
+    plt.close(other)
+
+
+# ---- Bad input: the exception type, and a message naming the argument and the value given ----
+PHYSICAL = [("Pendulum", "length"), ("Pendulum", "mass"), ("Pendulum", "gravity"),
+            ("CartPole", "length"), ("CartPole", "masscart"), ("CartPole", "masspole"),
+            ("CartPole", "gravity")]
+V, T = ValueError, TypeError
+BAD = [  # (call, exception, the argument named, the value given as the message shows it)
+    *[(f"{n}({a}=0.0)", V, a, "0.0") for n, a in PHYSICAL],
+    *[(f"{n}({a}={v})", e, a, v) for n, a, v, e in [
+        ("Pendulum", "length", "-1.0", V), ("Pendulum", "mass", "nan", V),
+        ("CartPole", "masscart", "inf", V), ("CartPole", "gravity", "'9.8'", T),
+        ("CartPole", "masspole", "True", T), ("Pendulum", "max_steps", "0", V),
+        ("CartPole", "max_steps", "0", V), ("CartPole", "max_steps", "1.5", T),
+        ("Pendulum", "max_steps", "True", T), ("Pendulum", "torques", "()", V),
+        ("Pendulum", "torques", "2.0", T), ("Pendulum", "torques", "'abc'", T),
+        ("Pendulum", "version", "'v2'", V), ("Pendulum", "version", "1", V),
+        ("Pendulum", "render_mode", "'rgb'", V), ("CartPole", "render_mode", "'rgb_list'", V)]],
+    ("Pendulum(torques=(1.0, '2'))", T, "torques[1]", "'2'"),
+    ("Pendulum(torques=(0.0, nan))", V, "torques[1]", "nan"),
+    ("make('Acrobot')", V, "name", "'Acrobot'"), ("make(None)", V, "name", "None"),
+    ("expert_params('Acrobot', 'length')", V, "name", "'Acrobot'"),
+    ("expert_params('Pendulum', 'masscart')", V, "varied", "'masscart'"),
+    ("expert_params('CartPole', None)", V, "varied", "None"),
+    *[(f"started({n!r}).step({a})", e, "action", g) for n in ("Pendulum", "CartPole")
+      for a, e, g in [("1.0", T, "1.0"), ("np.bool_(False)", T, "False"), ("'1'", T, "'1'"),
+                      ("np.array([1])", T, "array([1])"), ("-1", V, "-1"), ("5", V, "5")]],
+    *[(f"setattr({n}(), 'state', {v})", e, a, g) for n, v, e, a, g in [
+        ("Pendulum", "(1.0,)", V, "Pendulum.state", "(1.0,)"),
+        ("Pendulum", "'ab'", T, "Pendulum.state", "'ab'"), ("Pendulum", "3.0", T,
+        "Pendulum.state", "3.0"), ("Pendulum", "(nan, 0.0)", V, "theta", "nan"),
+        ("Pendulum", "(0.0, 'a')", T, "theta_dot", "'a'"),
+        ("CartPole", "(0.0, 0.0, 0.0)", V, "CartPole.state", "(0.0, 0.0, 0.0)")]],
+    *[(f"{call}(seed={v})", e, "seed", v) for call, v, e in [
+        ("CartPole().reset", "-1", V), ("Pendulum().reset", "1.5", T),
+        ("CartPole().reset", "True", T), ("Discrete(2).seed", "-1", V)]],
+    *[(f"{n}().reset(options={v})", e, a, g) for n, v, e, a, g in [
+        ("CartPole", "[('low', 0.0)]", T, "options", "[('low', 0.0)]"),
+        ("CartPole", "{'x_init': 1.0}", V, "options", "'x_init'"),
+        ("CartPole", "{'low': '0'}", T, "options['low']", "'0'"),
+        ("CartPole", "{'high': nan}", V, "options['high']", "nan"),
+        ("CartPole", "{'low': 0.1, 'high': 0.0}", V, "options['low']", "0.1"),
+        ("Pendulum", "{'low': 0.0}", V, "options", "'low'"),
+        ("Pendulum", "{'x_init': -0.1}", V, "options['x_init']", "-0.1"),
+        ("Pendulum", "{'y_init': None}", T, "options['y_init']", "None")]],
+    ("Discrete(0)", V, "n", "0"), ("Discrete(2.5)", T, "n", "2.5"),
+    ("Discrete(True)", T, "n", "True"), ("Discrete(2, start=0.5)", T, "start", "0.5"),
+    ("Box([0.0, 1.0], [1.0])", V, "low", "[1.0]"), ("Box([1.0], [0.0])", V, "low", "[1.0]"),
+    ("Box(0.0, 1.0)", V, "low", "0.0"), ("setattr(CartPole(), 'np_random', 3)", T, "np_random",
+                                         "3"),
+]
+NAMES = {"Pendulum": Pendulum, "CartPole": CartPole, "make": make, "np": np, "nan": math.nan,
+         "inf": math.inf, "expert_params": expert_params, "started": started,
+         "Discrete": envs.Discrete, "Box": envs.Box}
+
+
+@pytest.mark.parametrize("call, error, argument, given", BAD, ids=[row[0] for row in BAD])
+def test_bad_input_raises_naming_the_argument_and_the_value(call, error, argument, given):
+    with pytest.raises(error) as raised:
+        eval(call, dict(NAMES))
+    message = str(raised.value)
+    assert re.search(rf"(?<!\w){re.escape(argument)}(?!\w)", message), message
+    assert given in message
+
+
+@pytest.mark.parametrize("name, arg", PHYSICAL + [
+    ("Pendulum", "torques"), ("Pendulum", "version"), ("CartPole", "max_steps")])
+def test_parameters_are_read_only(name, arg):
+    env = make(name)
+    before = repr(env), getattr(env, arg)
+    with pytest.raises(AttributeError, match=arg):
+        setattr(env, arg, 2.0)
+    assert (repr(env), getattr(env, arg)) == before
+    assert name == "Pendulum" or env.polemass_length == 0.05
