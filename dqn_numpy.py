@@ -9,7 +9,7 @@ Notation
     Q, Q⁻         online and target networks, Q(s, ·) of shape (A,)
     y, δ, ρ       Bellman target, TD error δ = Q(s, a) − y, TD loss ρ(δ)
 Use: ``history, agent = train(env, DQNConfig(seed=0))``, env from envs.py or Gymnasium.
-Test: ``python -m pytest test_dqn_numpy.py dqn_numpy.py``
+Test: ``python -m pytest tests/test_dqn_numpy.py dqn_numpy.py``
 
 References (numbered as in the README)
     [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in

@@ -17,7 +17,7 @@ Use: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then
 ``obs, reward, terminated, truncated, info = env.step(env.action_space.sample())``. With
 Gymnasium installed, ``gymnasium.make("envs:smmotil/CartPole-v1", length=1.2)`` builds a
 real ``gymnasium.Env`` (ids in ``GYMNASIUM_IDS``); importing this file never imports Gymnasium.
-Test: ``python -m pytest test_envs.py``.
+Test: ``python -m pytest tests/test_envs.py envs.py``.
 
 References (numbered as in the README): [1] Sebag, Cohen, Deisenroth, On combining expert
 demonstrations in imitation learning via optimal transport, arXiv:2307.10810. [12] Brockman

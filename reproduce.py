@@ -83,11 +83,11 @@ def parser():
                    help="processes of the pool (default: the machine's cores; capped at the "
                    "number of runs to compute)")
     p.add_argument("--results-dir", type=Path, default=None,
-                   help="where runs and summaries go (default: results/full for the full "
-                   "jobs, results/quick, or results/custom-<digest of the options>)")
+                   help="where runs and summaries go (default: a folder of results/ named "
+                   "for the job; docs/SWEEP.md)")
     p.add_argument("--figures-dir", type=Path, default=None,
-                   help="where the figures go (default: figures/ for the full default jobs "
-                   "only, else the results dir)")
+                   help="where the figures go (default: figures/ for the full default jobs, "
+                   "else the results dir)")
     p.add_argument("--regenerate-experts", action="store_true",
                    help="retrain the experts of --settings and overwrite data/experts_*.npz")
     p.add_argument("--experts-only", action="store_true",
@@ -109,10 +109,9 @@ def full_default(job, seeds, episodes, settings, kinds):
 
 
 def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=None):
-    """Where a job writes: (results_dir, figures_dir). --quick goes to results/quick, the
-    full default jobs to results/full (shared: the studies reuse the reproduction's runs)
-    and figures/, any other job to results/custom-<digest of its options>, so that
-    rerunning the same command finds and resumes it."""
+    """Where a job writes: (results_dir, figures_dir), as docs/SWEEP.md's table says; a
+    custom job's folder is named by a digest of its options, so that rerunning the same
+    command finds and resumes it."""
     full = full_default(job, seeds, episodes, settings, kinds)
     if results_dir is None:
         if full or job == "quick":
@@ -166,7 +165,8 @@ def _run(args):
     figures_dir = sweep.check_writable("--figures-dir", figures_dir)
     start = time.perf_counter()
     with sweep.lock(results_dir):
-        needs_experts = (args.experts_only or args.regenerate_experts or job != "figure3"
+        needs_experts = (args.experts_only or args.regenerate_experts
+                         or job not in ("figure3", "quick")
                          or any(m in runs.METHODS for m in args.methods))
         expert_sets = None
         if needs_experts:

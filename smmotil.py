@@ -12,7 +12,7 @@ Paper map, in file order (equation -> function)
     Sec. 3.3  cost -> reward, states, reward_fn    cost_to_reward, Standardizer, imitation_reward_fn
 Notation: θ (K, d) unit directions (K slices, paper 50); agent states s_1..s_n; expert p has T_p states
 (paper T = 200, P = 5), each of mass 1/T_p; λ_0..λ_P on the simplex weigh the P + 1 measures, agent
-first (λ_a = λ_0). Any real dtype is computed in float64; a list of trajectories may be one (P, T, d)
+first (λ_a = λ_0); u^k_t = <s_t, θ_k> a projected state; x_(r) the r-th smallest value of a sample. Any real dtype is computed in float64; a list of trajectories may be one (P, T, d)
 array; ``rng`` takes what ``np.random.default_rng`` takes. Numpy only: copy it with test_smmotil.py and
 run ``python -m pytest --doctest-modules test_smmotil.py smmotil.py``.
 References (numbered as in the README)

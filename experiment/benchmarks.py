@@ -17,11 +17,11 @@ Rows and their targets
     sliced_mw2_costs scaling        unequal lengths, n = 1e2 .. 1e5 atoms      <= 3 s, <= 1 GB at 1e5
     end to end                      one imitation run; the full reproduction   per-run and 480 s budgets
 
-Run: ``python benchmarks.py`` (prints the table, writes ``figures/benchmarks.json``);
-``python benchmarks.py --quick`` for a rough look.  The smoke test in test_benchmarks.py
-calls ``run(tiny=True)`` and checks the table's structure only: no test asserts a time.
-``python benchmarks.py --quality-bars`` measures learning instead (`quality_bars`); a test
-in test_dqn_numpy.py runs it and asserts the bars.
+Run: ``python -m experiment.benchmarks`` (prints the table, writes ``figures/benchmarks.json``);
+``--quick`` for a rough look.  The smoke test in tests/test_benchmarks.py calls
+``run(tiny=True)`` and checks the table's structure only: no test asserts a time.
+``--quality-bars`` measures learning instead (`quality_bars`: 10 seeds per environment);
+its numbers are in docs/RESULTS.md.
 
 References (numbered as in the README): [6] POT, [13] Gymnasium, [15] PyTorch.
 """
@@ -482,8 +482,8 @@ def format_table(rows):
 
 
 def main(argv=None):
-    """`python benchmarks.py [--quick] [--output PATH]`."""
-    parser = argparse.ArgumentParser(prog="benchmarks.py", description=__doc__.splitlines()[0])
+    """`python -m experiment.benchmarks [--quick] [--quality-bars] [--output PATH]`."""
+    parser = argparse.ArgumentParser(prog="python -m experiment.benchmarks", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (rough numbers)")
     parser.add_argument("--output", type=Path, default=OUTPUT, help=f"JSON file (default {OUTPUT})")
     parser.add_argument("--quality-bars", action="store_true",
@@ -498,7 +498,7 @@ def main(argv=None):
     rows = run(QUICK if args.quick else Sizes())
     print(format_table(rows))
     meta = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "command": "python " + " ".join(["benchmarks.py", *(argv if argv is not None else sys.argv[1:])]),
+            "command": " ".join(["python -m experiment.benchmarks", *(argv if argv is not None else sys.argv[1:])]),
             "machine": {"platform": platform.platform(), "processor": platform.machine(),
                         "cpus": os.cpu_count(), "python": platform.python_version(),
                         "numpy": np.__version__}}

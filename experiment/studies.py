@@ -13,6 +13,7 @@ resumed and reused exactly like Figure 3's (the default cells reuse the full run
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from pathlib import Path
 
@@ -258,15 +259,17 @@ ANIMATED = ("pendulum-length", "cartpole-length")
 
 def make_animations(figures_dir=FIGURES_DIR, settings=ANIMATED, seed=0, config=None,
                     progress=print, expert_sets=None):
-    """GIFs of the five experts of each panel and of a trained SCOTIL and SMMOTIL agent.
+    """GIFs of the five experts of each panel, of a trained SCOTIL and SMMOTIL agent, and of
+    one expert beside the two imitators.
 
-    The agents are trained with reproduce.imitate (seed `seed`, the full config) and then
-    run greedily from the same start state on the agent's dynamics. Writes
-    ``experts_<setting>.gif`` and ``agents_<setting>.gif``; returns {path: n_frames}.
-    `expert_sets` (setting -> ExpertSet), when the caller has loaded them already; default:
-    the cached demonstrations.
+    The agents are trained with runs.imitate (seed `seed`, the full config) and then run
+    greedily from the same start state on the agent's dynamics. Writes
+    ``experts_<setting>.gif``, ``agents_<setting>.gif`` and ``imitation_<setting>.gif`` (the
+    expert of Table 1 nearest the agent's parameter, beside both agents); returns
+    {path: n_frames}. `expert_sets` (setting -> ExpertSet), when the caller has loaded them
+    already; default: the cached demonstrations.
     """
-    import animations
+    from experiment import animations
 
     config = runs.ExperimentConfig() if config is None else config
     written = {}
@@ -275,21 +278,27 @@ def make_animations(figures_dir=FIGURES_DIR, settings=ANIMATED, seed=0, config=N
         expert_set = (experts.load_experts(setting) if expert_sets is None
                       else expert_sets[setting])
         lengths = [m["params"]["length"] for m in expert_set.meta]
+        names = [f"{key} = {m['params'][key]}" for m in expert_set.meta]
         path = Path(figures_dir) / f"experts_{setting}.gif"
-        written[path] = animations.animate(list(expert_set.states), env_name, lengths,
-                                           [f"{key} = {m['params'][key]}" for m in expert_set.meta],
-                                           path)
-        agent_params = envs.PAPER_EXPERTS[env_name]["agent"]
-        env = envs.make(env_name, **agent_params, version=config.pendulum_version)
+        written[path] = animations.animate(list(expert_set.states), env_name, lengths, names, path)
+        params = runs.run_spec(setting, runs.METHODS[0], seed, config, expert_set)["params"]
+        env = envs.make(env_name, **params)                  # the agent's dynamics
         trajectories = []
         for method in runs.METHODS:
             _, agent = runs.imitate(method, setting, seed, config, expert_set)
             states, ret = dqn_numpy.rollout(env, agent.greedy_action, seed=config.episodes)
             trajectories.append(states)
             progress(f"{setting} {method}: trained, greedy return {ret:.1f}")
+        titles = [f"SCOTIL agent, {key} = {params[key]}", f"SMMOTIL agent, {key} = {params[key]}"]
         path = Path(figures_dir) / f"agents_{setting}.gif"
-        written[path] = animations.animate(trajectories, env_name, [agent_params["length"]] * 2,
-                                           [f"SCOTIL agent ({setting})",
-                                            f"SMMOTIL agent ({setting})"], path)
-        progress(f"wrote {path} and the experts' GIF")
+        written[path] = animations.animate(trajectories, env_name, [params["length"]] * 2,
+                                           titles, path)
+        near = min(range(len(names)), key=lambda i: abs(math.log(
+            expert_set.meta[i]["params"][key] / params[key])))  # nearest in log scale
+        path = Path(figures_dir) / f"imitation_{setting}.gif"
+        written[path] = animations.animate(
+            [expert_set.states[near], *trajectories], env_name,
+            [lengths[near], params["length"], params["length"]],
+            [f"expert, {names[near]}", *titles], path)
+        progress(f"wrote {path} and the experts' and agents' GIFs")
     return written

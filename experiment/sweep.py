@@ -4,9 +4,9 @@ Nothing here knows the paper. A *task* is a named pure function call whose input
 described, as plain JSON data, by its *spec*; its result is a dict of numpy arrays. This
 module runs tasks on any `concurrent.futures.Executor`, saves each result atomically as it
 arrives under a name that carries a digest of its spec, and on the next call reuses a saved
-result only when its spec is equal, the source files it was computed with are unchanged,
-and every array has its expected dtype and shape and is finite. SWEEP.md (beside this
-file) describes the behaviour a user sees; the tests of test_sweep.py check each promise.
+result only when its spec is equal, the code it was computed with is unchanged, and every
+array has its expected dtype and shape and is finite. docs/SWEEP.md (in the repository)
+describes the behaviour a user sees; tests/test_sweep.py checks each promise.
 
     atomic_write, canonical, digest, code_digests     -- files and digests
     Task, result_file, load_result, run_tasks         -- the saved-run cache
@@ -90,18 +90,12 @@ def code_digests(paths):
     change that cannot change a result (a comment, a docstring, blank lines, line breaks)
     keeps the digest, and any change to the code changes it.
     """
-    return {Path(p).name: _code_digest(*_stamp(p)) for p in paths}
+    return {Path(p).name: _code_digest(Path(p).read_bytes()) for p in paths}
 
 
-def _stamp(path):
-    path = Path(path).resolve()
-    stat = path.stat()
-    return path, stat.st_mtime_ns, stat.st_size
-
-
-@functools.lru_cache(maxsize=64)  # one parse per file and version, not one per task
-def _code_digest(path, mtime_ns, size):
-    tree = ast.parse(path.read_bytes(), filename=str(path))
+@functools.lru_cache(maxsize=64)  # one parse per version of a file, not one per task
+def _code_digest(source):
+    tree = ast.parse(source)
     for node in ast.walk(tree):  # drop every bare string statement: docstrings do nothing
         body = getattr(node, "body", None)
         if isinstance(body, list):
@@ -507,7 +501,7 @@ def check_sweep_args(executor, progress, results_dir, figures_dir):
     sure its folders can be written: returns (results_dir, figures_dir or results_dir)."""
     if executor is not None and not isinstance(executor, concurrent.futures.Executor):
         raise TypeError(f"executor must be a concurrent.futures.Executor or None, got "
-                        f"{type(executor).__name__}")
+                        f"{executor!r} ({type(executor).__name__})")
     if not callable(progress):
         raise TypeError(f"progress must be a callable taking one str (e.g. print), "
                         f"got {progress!r}")
@@ -522,7 +516,7 @@ def check_writable(name, folder):
     work starts); ValueError naming `name` otherwise."""
     if not isinstance(folder, (str, os.PathLike)):
         raise TypeError(f"{name} must be a path (str or pathlib.Path), got "
-                        f"{type(folder).__name__}")
+                        f"{folder!r} ({type(folder).__name__})")
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)

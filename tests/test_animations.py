@@ -1,5 +1,5 @@
-"""Tests of animations.py: a tiny GIF has the promised frames, is written atomically, and bad
-input is refused naming the argument."""
+"""Tests of experiment/animations.py: a tiny GIF has the promised frames, is written
+atomically, and bad input is refused naming the argument."""
 
 import numpy as np
 import pytest
@@ -33,19 +33,19 @@ def test_cartpole_gif_replaces_an_old_file(tmp_path):
         assert gif.n_frames == 5
 
 
-@pytest.mark.parametrize("kwargs, error, name", [
-    ({"env_name": "Acrobot"}, ValueError, "env_name"),
-    ({"titles": ["a", "b"]}, ValueError, "titles"),
-    ({"trajectories": [np.zeros((3, 4))]}, ValueError, r"trajectories\[0\]"),
-    ({"trajectories": [np.zeros((0, 3))]}, ValueError, r"trajectories\[0\]"),
-    ({"stride": 0}, ValueError, "stride"),
-    ({"stride": 1.5}, TypeError, "stride"),
-    ({"fps": True}, TypeError, "fps"),
-    ({"lengths": [-1.0]}, ValueError, "length"),
+@pytest.mark.parametrize("kwargs, error, shown", [
+    ({"env_name": "Acrobot"}, ValueError, r"\benv_name\b.*'Acrobot'"),
+    ({"titles": ["a", "b"]}, ValueError, r"\btitles\b.*1, 1, 2"),
+    ({"trajectories": [np.zeros((3, 4))]}, ValueError, r"trajectories\[0\].*\(3, 4\)"),
+    ({"trajectories": [np.zeros((0, 3))]}, ValueError, r"trajectories\[0\].*\(0, 3\)"),
+    ({"stride": 0}, ValueError, r"\bstride\b.*got 0"),
+    ({"stride": 1.5}, TypeError, r"\bstride\b.*1\.5"),
+    ({"fps": True}, TypeError, r"\bfps\b.*True"),
+    ({"lengths": [-1.0]}, ValueError, r"\blength\b.*-1\.0"),
 ])
-def test_bad_input_is_refused_naming_the_argument(tmp_path, kwargs, error, name):
+def test_bad_input_is_refused_naming_the_argument_and_the_value(tmp_path, kwargs, error, shown):
     args = {"trajectories": [_swing(3)], "env_name": "Pendulum", "lengths": [1.0],
             "titles": ["a"], "path": tmp_path / "x.gif", **kwargs}
-    with pytest.raises(error, match=rf"(?<!\w){name}(?!\w)"):
+    with pytest.raises(error, match=shown):
         animate(**args)
     assert not any(tmp_path.iterdir())

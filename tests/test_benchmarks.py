@@ -8,9 +8,6 @@ import pytest
 _REPO = Path(__file__).resolve().parent.parent
 
 
-# =========================================================================================
-# experiment/benchmarks.py and experiments.ipynb
-# =========================================================================================
 @pytest.mark.slow
 def test_benchmark_table_has_a_finite_positive_ratio_for_every_measured_peer():
     from experiment import benchmarks

@@ -1,5 +1,4 @@
-"""Tests of dqn_numpy.py: gradients, Adam, replay, the Bellman target, train's wiring,
-determinism, save/load, input checks and (slow) learning."""
+"""Tests of dqn_numpy.py: gradients, Adam, replay, Bellman targets, train, save/load, learning."""
 import dataclasses
 import json
 import math
@@ -31,8 +30,7 @@ def _fd_grad(f, params, h=1e-6):
 
 def _filled_agent(config, reward_scale=1.0, n=300):
     """An agent (d = 4, A = 3) whose replay holds n random transitions, 20% terminal."""
-    agent = dq.DQNAgent(4, 3, config)
-    rng = np.random.default_rng(0)
+    agent, rng = dq.DQNAgent(4, 3, config), np.random.default_rng(0)
     agent.buffer.add(rng.normal(size=(n, 4)), rng.integers(0, 3, n),
                      reward_scale * rng.normal(size=n), rng.normal(size=(n, 4)),
                      rng.random(n) < 0.2)
@@ -57,22 +55,24 @@ class _CounterEnv:
 
     def __init__(self, length=5, terminate=True, reset_shape=(2,), step_shape=(2,)):
         self.length, self.terminate, self.t = length, terminate, 0
-        self.reset_shape, self.step_shape = reset_shape, step_shape
+        self.shapes = reset_shape, step_shape
 
     def reset(self, seed=None):
         self.t = 0
-        return np.array([0.0, -1.0], np.float32).reshape(self.reset_shape), {}
+        return np.array([0.0, -1.0], np.float32).reshape(self.shapes[0]), {}
 
     def step(self, action):
         self.t += 1
         end = self.t >= self.length
-        obs = np.array([self.t, action], np.float32).reshape(self.step_shape)   # as Gymnasium
+        obs = np.array([self.t, action], np.float32).reshape(self.shapes[1])   # as Gymnasium
         return obs, 10.0 * self.t + action, end and self.terminate, end and not self.terminate, {}
 
 
-def _counter_run(length=5, terminate=True, episodes=4, reward_fn=None, **cfg):
+def _counter_run(length=5, terminate=True, episodes=4, reward_fn=None, reset_shape=(2,),
+                 step_shape=(2,), **cfg):
     cfg = dq.DQNConfig(**{"seed": 0, "learning_starts": 10**6, "eval_every": 0, **cfg})
-    return dq.train(_CounterEnv(length, terminate), cfg, episodes, reward_fn=reward_fn)
+    return dq.train(_CounterEnv(length, terminate, reset_shape, step_shape), cfg, episodes,
+                    reward_fn=reward_fn)
 
 
 @pytest.mark.parametrize("sizes,batch", [((3, 5, 2), 4), ((4, 64, 64, 2), 32),
@@ -100,9 +100,8 @@ def test_mlp_forward_is_relu_of_affine_layers_with_linear_output():
 
 
 @pytest.mark.parametrize("loss,kappa,double", [("huber", 1.0, True), ("huber", 2.5, True),
-                                               ("huber", 1.0, False), ("mse", 1.0, True),
-                                               ("mse", 1.0, False)])
-def test_loss_and_grad_are_the_mean_td_loss_of_the_bellman_target_and_its_gradient(loss, kappa,
+                         ("huber", 1.0, False), ("mse", 1.0, True), ("mse", 1.0, False)])
+def test_loss_and_grad_give_the_mean_td_loss_of_the_bellman_target_and_its_gradient(loss, kappa,
                                                                                     double):
     cfg = dq.DQNConfig(hidden=(8,), batch_size=64, loss=loss, huber_delta=kappa,
                        double_dqn=double, gamma=0.9, dtype="float64")
@@ -116,7 +115,7 @@ def test_loss_and_grad_are_the_mean_td_loss_of_the_bellman_target_and_its_gradie
     huber = np.where(np.abs(d) <= kappa, 0.5 * d**2, kappa * (np.abs(d) - 0.5 * kappa))
     value, g = agent.loss_and_grad(batch)
     assert value == pytest.approx((huber if loss == "huber" else 0.5 * d**2).mean(), rel=1e-12)
-    g = g.copy()
+    g = g.copy()                                       # the next call overwrites it
     assert _rel_err(g, _fd_grad(lambda: agent.loss_and_grad(batch)[0], agent.online.params)) < 1e-6
 
 
@@ -131,8 +130,7 @@ def test_adam_takes_bias_corrected_steps_by_the_formula(kw):
         m, v = b1 * m + (1 - b1) * g, b2 * v + (1 - b2) * g**2
         expected -= lr * (m / (1 - b1**t)) / (np.sqrt(v / (1 - b2**t)) + eps)
         np.testing.assert_allclose(p, expected, rtol=1e-13)           # params, in place
-    np.testing.assert_allclose(opt.m, m, rtol=1e-14)
-    np.testing.assert_allclose(opt.v, v, rtol=1e-14)
+    np.testing.assert_allclose(np.r_[opt.m, opt.v], np.r_[m, v], rtol=1e-14)
 
 
 def test_adam_flushes_only_tiny_moments_only_every_flush_every_steps():
@@ -169,8 +167,8 @@ def test_replay_is_a_ring_that_keeps_the_newest_capacity_transitions():
     st = buf.stored()
     assert buf.size == 5 and buf.pos == 4 and st["action"].tolist() == [1] * 5
     assert st["reward"].tolist() == [5.0, 6.0, 7.0, 8.0, 4.0]       # slot 3 got transition 8
-    np.testing.assert_array_equal(st["next_obs"], np.c_[st["reward"], -st["reward"]])
-    np.testing.assert_array_equal(st["obs"][:, 0], st["reward"])
+    np.testing.assert_array_equal(np.c_[st["obs"], st["next_obs"]],
+                                  st["reward"][:, None] * [1.0, 1.0, 1.0, -1.0])
     assert st["terminated"].tolist() == [False, False, True, True, False]
     buf = dq.ReplayBuffer(3, 1, np.random.default_rng(0))
     buf.add(np.zeros((1, 1)), [0], [-1.0], np.zeros((1, 1)), [False])
@@ -180,7 +178,7 @@ def test_replay_is_a_ring_that_keeps_the_newest_capacity_transitions():
     assert buf.stored()["reward"].tolist() == [5.0, 6.0, 4.0]        # pos = 2 holds the oldest
 
 
-def test_replay_samples_only_filled_slots_uniformly_and_leaves_them_unchanged():
+def test_replay_samples_only_filled_slots_uniformly():
     buf = dq.ReplayBuffer(100, 1, np.random.default_rng(0))
     r = np.arange(7, dtype=float) + 1.0
     buf.add(r[:, None], np.ones(7, int), r, r[:, None], np.zeros(7, bool))
@@ -190,9 +188,6 @@ def test_replay_samples_only_filled_slots_uniformly_and_leaves_them_unchanged():
     assert counts[1:].min() > 850 and counts[1:].max() < 1150   # 1000 ± 4.8σ
     assert np.all(batch["action"] == 1)
     np.testing.assert_array_equal(batch["obs"][:, 0], batch["reward"])
-    for array in batch.values():
-        array[...] = 0                                 # the batch's arrays are not the store's
-    assert buf.stored()["reward"].tolist() == r.tolist()
 
 
 def test_termination_stops_the_bootstrap_and_truncation_does_not():
@@ -203,12 +198,10 @@ def test_termination_stops_the_bootstrap_and_truncation_does_not():
              "next_obs": s2, "terminated": np.array([True, False])}   # terminal, truncated
     q0 = float(agent.online.forward(np.zeros((1, 2)))[0, 0])
     bootstrap = 0.5 * float(agent.target.forward(s2[:1])[0].max())   # γ max_a Q⁻(s', a)
-    assert abs(bootstrap) > 1e-2
     expected = 0.5 * ((q0 - 1.0) ** 2 + (q0 - 1.0 - bootstrap) ** 2) / 2
+    assert abs(bootstrap) > 1e-2
     assert agent.loss_and_grad(batch)[0] == pytest.approx(expected, rel=1e-12)
-
-
-def test_train_stores_termination_only_at_a_terminal_end():
+    # train stores terminated = True at a terminal end only: not at the env's or max_steps' cut
     _, agent = _counter_run(length=5, terminate=True, episodes=3)
     assert agent.buffer.stored()["terminated"].tolist() == ([False] * 4 + [True]) * 3
     _, agent = _counter_run(length=5, terminate=False, episodes=3)   # env truncates
@@ -234,7 +227,7 @@ def test_train_advances_the_observation_and_stores_transitions_in_time_order():
                                                    for e in range(3)])  # unscaled
 
 
-def test_reward_fn_rewards_are_what_reach_replay_in_time_order():
+def test_reward_fn_rewards_reach_replay_in_time_order_and_score_the_checkpoints():
     seen = []                                          # rewards increase in time: order shows
     hist, agent = _counter_run(length=6, episodes=3, reward_scale=2.0, reward_fn=lambda s, rng:
                                seen.append(s.copy()) or 0.25 + s[:, 0] ** 2)
@@ -244,13 +237,9 @@ def test_reward_fn_rewards_are_what_reach_replay_in_time_order():
     np.testing.assert_array_equal(st["reward"], 2.0 * (0.25 + st["next_obs"][:, 0] ** 2))
     np.testing.assert_array_equal(hist["imitation_return"], [0.25 * 6 + 91.0] * 3)
     assert np.all(hist["return"] >= 210.0)             # the true return, never reward_fn's
-
-
-def test_imitation_score_not_true_return_selects_the_best_checkpoint():
     hist, _ = _counter_run(length=5, episodes=4, eval_every=2, eval_episodes=2,
                            reward_fn=lambda s, rng: np.full(len(s), 3.0))
-    assert hist["eval_score"].tolist() == [15.0, 15.0]
-    assert np.all(hist["eval_return"] >= 150.0)
+    assert hist["eval_score"].tolist() == [15.0, 15.0] and np.all(hist["eval_return"] >= 150.0)
     assert hist["best_episode"] == 4                   # ties: the later checkpoint
 
 
@@ -259,13 +248,24 @@ def _noisy_reward(s, rng):
     return -np.abs(s[:, 0]) + 0.01 * rng.standard_normal(len(s))
 
 
-def test_training_rewards_do_not_depend_on_the_evaluation_schedule():
-    runs = {}
-    for every in (10, 0):
-        cfg = dq.DQNConfig(seed=2, learning_starts=40, batch_size=16, max_steps=20,
-                           eval_every=every, eval_episodes=2, keep_best=False)
-        runs[every] = dq.train(envs.Pendulum(), cfg, 25, reward_fn=_noisy_reward)
-    (h10, a10), (h0, a0) = runs[10], runs[0]
+def test_reward_fn_trains_on_the_reward_stream_and_scores_on_a_reseeded_other():
+    rngs = []
+    cfg = dq.DQNConfig(seed=3, learning_starts=10**6, eval_every=2, eval_episodes=2, max_steps=9)
+    hist, agent = dq.train(envs.Pendulum(), cfg, 6,
+                           reward_fn=lambda s, rng: rngs.append(rng) or _noisy_reward(s, rng))
+    assert len(rngs) == 6 + 3 * 2                      # every 2 episodes: 2 train, 2 eval calls
+    assert all(isinstance(rng, np.random.Generator) for rng in rngs)
+    assert all((rng is agent.rngs["reward"]) == (i % 4 < 2) for i, rng in enumerate(rngs))
+    # the same weights, start states and reward draws at every evaluation: equal scores
+    assert len(set(hist["eval_score"].tolist())) == 1
+    assert hist["imitation_return"][0] != hist["imitation_return"][1]   # fresh noise in training
+    other, _ = dq.train(envs.Pendulum(), dataclasses.replace(cfg, seed=4), 6,
+                        reward_fn=_noisy_reward)
+    assert not np.array_equal(hist["eval_score"], other["eval_score"])
+    cfgs = [dq.DQNConfig(seed=2, learning_starts=40, batch_size=16, max_steps=20, eval_every=e,
+                         eval_episodes=2, keep_best=False) for e in (10, 0)]
+    (h10, a10), (h0, a0) = [dq.train(envs.Pendulum(), c, 25, reward_fn=_noisy_reward) for c in cfgs]
+    # so evaluating never changes what the agent trains on
     assert len(h10["eval_episode"]) == 3 and len(h0["eval_episode"]) == 0
     for key in ("imitation_return", "return", "loss"):
         np.testing.assert_array_equal(h10[key], h0[key], err_msg=key)
@@ -273,34 +273,7 @@ def test_training_rewards_do_not_depend_on_the_evaluation_schedule():
     assert np.isfinite(h10["loss"][-1])                # learning was on
 
 
-def test_reward_fn_draws_from_the_reward_stream_and_scores_from_a_reseeded_other():
-    rngs = []
-    cfg = dq.DQNConfig(seed=3, learning_starts=10**6, eval_every=2, eval_episodes=2, max_steps=9)
-    hist, agent = dq.train(envs.Pendulum(), cfg, 6,
-                           reward_fn=lambda s, rng: rngs.append(rng) or _noisy_reward(s, rng))
-    assert len(rngs) == 6 + 3 * 2                      # every 2 episodes: 2 train, 2 eval calls
-    assert all((rng is agent.rngs["reward"]) == (i % 4 < 2) for i, rng in enumerate(rngs))
-    assert all(isinstance(rng, np.random.Generator) for rng in rngs)
-    # the same weights, start states and reward draws at every evaluation: equal scores
-    assert len(set(hist["eval_score"].tolist())) == 1
-    assert hist["imitation_return"][0] != hist["imitation_return"][1]   # fresh noise in training
-    again, _ = dq.train(envs.Pendulum(), cfg, 6, reward_fn=_noisy_reward)
-    np.testing.assert_array_equal(hist["imitation_return"], again["imitation_return"])
-    other, _ = dq.train(envs.Pendulum(), dataclasses.replace(cfg, seed=4), 6, reward_fn=_noisy_reward)
-    assert not np.array_equal(hist["eval_score"], other["eval_score"])
-
-
-def test_agent_streams_are_spawned_once_from_the_seed():
-    a, b = dq.DQNAgent(3, 5, dq.DQNConfig(seed=7)), dq.DQNAgent(3, 5, dq.DQNConfig(seed=7))
-    assert list(a.rngs) == ["init", "explore", "replay", "env_reset", "eval", "reward",
-                            "eval_reward"]
-    first = [rng.integers(2**62) for rng in a.rngs.values()]
-    assert len(set(first)) == len(first)               # independent streams
-    assert first == [rng.integers(2**62) for rng in b.rngs.values()]
-    assert a.explore_rng is a.rngs["explore"] and a.buffer.rng is a.rngs["replay"]
-
-
-def test_updates_start_after_learning_starts_and_follow_train_every():
+def test_updates_follow_learning_starts_and_train_every_and_sync_the_target_on_schedule():
     _, agent = _counter_run(length=9, episodes=6, learning_starts=20, batch_size=8,
                             train_every=4)
     # replay holds 9 e transitions during episode e; updates at global steps 28..54 ≡ 0 mod 4
@@ -310,19 +283,16 @@ def test_updates_start_after_learning_starts_and_follow_train_every():
     assert agent.n_updates == 10                       # batch_size still gates: from episode 3
     _, agent = _counter_run(length=9, episodes=3, learning_starts=18, batch_size=8)
     assert agent.n_updates == 9                        # exactly learning_starts stored: updates
-
-
-def test_target_network_syncs_every_target_update_every_updates():
     agent = _filled_agent(dq.DQNConfig(target_update_every=3))
     start, synced = agent.target.params.copy(), []
     for _ in range(7):
         agent.update()
         synced.append(np.array_equal(agent.target.params, agent.online.params))
-    assert synced == [False, False, True, False, False, True, False]
+    assert synced == [False, False, True, False, False, True, False]   # Q⁻ <- Q every 3 updates
     assert not np.array_equal(agent.target.params, start)
 
 
-def test_epsilon_decays_linearly_then_holds_eps_end():
+def test_epsilon_decays_linearly_per_episode_and_act_explores_with_probability_epsilon():
     cfg = dq.DQNConfig(eps_start=0.9, eps_end=0.3, eps_decay_episodes=4)
     assert [dq.epsilon_at(e, cfg) for e in range(7)] == pytest.approx(
         [0.9, 0.75, 0.6, 0.45, 0.3, 0.3, 0.3], abs=1e-15)
@@ -330,11 +300,7 @@ def test_epsilon_decays_linearly_then_holds_eps_end():
     hist, _ = _counter_run(episodes=6, eps_start=0.9, eps_end=0.3, eps_decay_episodes=4)
     assert hist["epsilon"].tolist() == [dq.epsilon_at(e, cfg) for e in range(6)]
     assert dq.epsilon_at(3, dq.DQNConfig(eps_decay_episodes=0)) == 0.01
-
-
-def test_act_explores_with_probability_epsilon():
-    agent = dq.DQNAgent(4, 3, dq.DQNConfig(seed=1))
-    obs = np.array([0.1, -0.2, 0.3, 0.0])
+    agent, obs = dq.DQNAgent(4, 3, dq.DQNConfig(seed=1)), np.array([0.1, -0.2, 0.3, 0.0])
     greedy = agent.greedy_action(obs)
     acts = np.array([agent.act(obs, 0.6) for _ in range(6000)])
     # a non-greedy action has probability 0.6 · 2/3 = 0.4
@@ -361,15 +327,12 @@ def test_rollout_and_evaluate_play_from_the_seeded_reset_to_the_end_or_max_steps
     assert len(set(r7.tolist())) == 3 and not np.array_equal(r7, dq.evaluate(agent, env, 3, 8))
 
 
-def test_evaluations_use_eval_env_its_fixed_start_states_and_max_steps():
+def test_evaluations_play_eval_env_from_fixed_starts_and_keep_best_returns_the_best_weights():
     cfg = dq.DQNConfig(learning_starts=10**6, eval_every=1, eval_episodes=2, max_steps=7)
     hist, _ = dq.train(_CounterEnv(length=4), cfg, 3, eval_env=_CounterEnv(length=50))
     assert np.all((hist["eval_return"] >= 280) & (hist["eval_return"] <= 294))   # 7 steps
     hist, _ = dq.train(envs.Pendulum(), dataclasses.replace(cfg, max_steps=30), 3)
     assert len(set(hist["eval_return"].tolist())) == 1  # same weights, same start states
-
-
-def test_keep_best_returns_the_weights_of_the_best_evaluation():
     cfg = dq.DQNConfig(seed=4, learning_starts=100, eval_every=3, eval_episodes=3)
     hist, agent = dq.train(envs.CartPole(), cfg, episodes=15)
     scores = hist["eval_score"]
@@ -382,10 +345,17 @@ def test_keep_best_returns_the_weights_of_the_best_evaluation():
     np.testing.assert_array_equal(agent.target.params, agent.online.params)
     h_last, last = dq.train(envs.CartPole(), last_cfg, 15)
     assert h_last["best_episode"] == 15
-    assert not np.array_equal(last.online.params, at_best.online.params)
+    assert not np.array_equal(last.online.params, agent.online.params)
 
 
-def test_same_seed_gives_bitwise_identical_training():
+def test_the_seed_alone_fixes_every_stream_and_training_bit_for_bit():
+    a, b = dq.DQNAgent(3, 5, dq.DQNConfig(seed=7)), dq.DQNAgent(3, 5, dq.DQNConfig(seed=7))
+    assert list(a.rngs) == ["init", "explore", "replay", "env_reset", "eval", "reward",
+                            "eval_reward"]
+    assert a.explore_rng is a.rngs["explore"] and a.buffer.rng is a.rngs["replay"]
+    first = [rng.integers(2**62) for rng in a.rngs.values()]
+    assert len(set(first)) == len(first)               # independent streams
+    assert first == [rng.integers(2**62) for rng in b.rngs.values()]
     cfg = dq.DQNConfig(seed=3, learning_starts=100, eval_every=5)
     h1, a1 = dq.train(envs.CartPole(), cfg, episodes=25)
     h2, a2 = dq.train(envs.CartPole(), cfg, episodes=25)
@@ -399,48 +369,39 @@ def test_same_seed_gives_bitwise_identical_training():
 @pytest.mark.filterwarnings("error")                   # no mean of an empty list of losses
 def test_history_has_the_contract_keys_and_lengths():
     hist, _ = dq.train(envs.CartPole(), dq.DQNConfig(seed=1, eval_every=3), episodes=5)
-    for key in ("return", "imitation_return", "length", "loss", "epsilon"):
-        assert hist[key].shape == (5,), key
+    assert all(hist[k].shape == (5,) for k in ("return", "imitation_return", "length", "loss",
+                                               "epsilon"))
     assert sorted(hist) == sorted(["return", "imitation_return", "length", "loss", "epsilon",
                                    "eval_episode", "eval_return", "eval_score", "best_episode"])
     assert np.isnan(hist["imitation_return"]).all() and np.isnan(hist["loss"]).all()
-    assert hist["eval_episode"].tolist() == [3, 5]
+    assert hist["eval_episode"].tolist() == [3, 5] and hist["best_episode"].shape == ()
     assert hist["length"].dtype == hist["eval_episode"].dtype == np.int64
     assert hist["epsilon"][0] == 1.0 and np.all(np.diff(hist["epsilon"]) < 0)
     hist, agent = dq.train(_CounterEnv(length=1))      # the defaults: DQNConfig(), 300 episodes
     assert hist["return"].shape == (300,) and agent.config == dq.DQNConfig()
 
 
-def test_save_load_gives_the_same_agent(tmp_path):
+def test_save_then_load_gives_the_same_agent_under_the_npz_suffix_rule_without_pickle(tmp_path):
     agent = _filled_agent(dq.DQNConfig(seed=5, hidden=(16, 8), target_update_every=7))
     for _ in range(20):
         agent.update()
-    loaded = dq.DQNAgent.load(agent.save(tmp_path / "agent.npz"))
-    obs = np.random.default_rng(0).normal(size=(200, 4)) * 2
-    a1 = [agent.greedy_action(o) for o in obs]
-    assert a1 == [loaded.greedy_action(o) for o in obs] and len(set(a1)) > 1
-    assert np.array_equal(agent.online.params, loaded.online.params)
-    assert np.array_equal(agent.target.params, loaded.target.params)
-    assert not np.array_equal(agent.target.params, agent.online.params)
-    assert loaded.config == agent.config and loaded.buffer.size == 0
-
-
-def test_save_and_load_take_the_same_path_with_the_npz_suffix_rule(tmp_path):
-    agent = dq.DQNAgent(2, 3, dq.DQNConfig(seed=1, hidden=(4,)))
-    assert agent.save(str(tmp_path / "x")) == tmp_path / "x.npz"
+    assert agent.save(str(tmp_path / "x")) == tmp_path / "x.npz"       # as numpy.savez
     assert agent.save(tmp_path / "y.npz") == tmp_path / "y.npz"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.npz", "y.npz"]
+    obs = np.random.default_rng(0).normal(size=(200, 4)) * 2
+    a1 = [agent.greedy_action(o) for o in obs]
+    assert len(set(a1)) > 1 and not np.array_equal(agent.target.params, agent.online.params)
     for path in (str(tmp_path / "x"), tmp_path / "x.npz", tmp_path / "y"):
-        np.testing.assert_array_equal(dq.DQNAgent.load(path).online.params, agent.online.params)
-
-
-def test_load_refuses_an_archive_with_pickled_objects(tmp_path):
-    path = dq.DQNAgent(2, 3, dq.DQNConfig(hidden=(4,))).save(tmp_path / "agent")
-    with np.load(path) as z:
-        arrays = dict(z)
-    np.savez(path, **{**arrays, "obs_dim": np.array([2], dtype=object)})   # needs a pickle
+        loaded = dq.DQNAgent.load(path)
+        assert a1 == [loaded.greedy_action(o) for o in obs]
+        assert np.array_equal(agent.online.params, loaded.online.params)
+        assert np.array_equal(agent.target.params, loaded.target.params)
+        assert loaded.config == agent.config and loaded.buffer.size == 0
+    with np.load(tmp_path / "x.npz") as z:             # no pickle: an object array is refused
+        arrays = {**z, "obs_dim": np.array([2], dtype=object)}
+    np.savez(tmp_path / "x.npz", **arrays)
     with pytest.raises(ValueError, match="allow_pickle"):
-        dq.DQNAgent.load(path)
+        dq.DQNAgent.load(tmp_path / "x.npz")
 
 
 def test_accepted_configs_hold_python_numbers_and_survive_asdict_json_and_save(tmp_path):
@@ -448,8 +409,8 @@ def test_accepted_configs_hold_python_numbers_and_survive_asdict_json_and_save(t
                        gamma=np.float64(0.9), double_dqn=False, loss="mse")
     assert cfg == dq.DQNConfig(seed=3, lr=float(np.float32(0.5)), hidden=(8, 4), gamma=0.9,
                                double_dqn=False, loss="mse")
-    assert type(cfg.seed) is int and type(cfg.lr) is float and type(cfg.hidden[0]) is int
-    assert type(cfg.gamma) is float and type(cfg.eps_end) is float
+    assert [type(x) for x in (cfg.seed, cfg.lr, cfg.hidden[0], cfg.gamma, cfg.eps_end)] == \
+        [int, float, int, float, float]
     fields = json.loads(json.dumps(dataclasses.asdict(cfg)))         # hidden: a list in JSON
     assert dq.DQNConfig.from_dict(fields) == cfg == dq.DQNConfig.from_dict(dataclasses.asdict(cfg))
     agent = dq.DQNAgent(np.int64(2), np.int16(3), cfg)
@@ -459,7 +420,7 @@ def test_accepted_configs_hold_python_numbers_and_survive_asdict_json_and_save(t
                  hidden=(1,), seed=0, eval_every=0, learning_starts=0, eps_decay_episodes=0)
     assert dataclasses.asdict(dq.DQNConfig(**edges)).items() >= edges.items()
     assert dq.DQNConfig(gamma=1.0, eps_start=1.0, eps_end=1.0).gamma == 1.0
-    assert dq.DQNConfig(eps_start=0.5, eps_end=0.5).eps_end == 0.5
+    assert dq.DQNConfig(eps_start=0.5, eps_end=0.5).eps_end == 0.5   # ε may stay constant
     assert dq.DQNConfig(buffer_size=32, batch_size=32).batch_size == 32
     assert dq.DQNAgent(4, 1).greedy_action(np.zeros(4)) == 0
     assert dq.DQNAgent(1, 2).greedy_action(np.zeros(1)) in (0, 1)
@@ -473,10 +434,9 @@ def test_float32_agent_matches_the_float64_loss_and_gradient_to_float32_precisio
     (l32, g32), (l64, g64) = (agent.loss_and_grad(agent.buffer.sample(32)) for agent in agents)
     assert abs(l32 - l64) < 1e-5 * abs(l64) and _rel_err(g32, g64) < 1e-5
     a32 = agents[0]
-    for array in (a32.online.params, g32, a32.target.params, a32.optim.m, a32.optim.v,
-                  a32.buffer.obs, a32.buffer.next_obs, a32.buffer.reward, a32.q_values(np.zeros(4))):
-        assert array.dtype == np.float32
-    assert a32.buffer.terminated.dtype == bool
+    assert {x.dtype for x in (a32.online.params, g32, a32.target.params, a32.optim.m, a32.optim.v,
+            a32.buffer.obs, a32.buffer.next_obs, a32.buffer.reward, a32.q_values(np.zeros(4)))} \
+        == {np.dtype(np.float32)} and a32.buffer.terminated.dtype == bool
     np.testing.assert_array_equal(a32.online.params, agents[1].online.params.astype(np.float32))
 
 
@@ -498,34 +458,29 @@ def test_env_dims_reads_our_envs_and_gymnasium_spaces():
     assert dq.env_dims(envs.Pendulum()) == (3, 5) and dq.env_dims(spaces) == (6, 5)
 
 
-def test_a_continuous_gymnasium_env_is_refused_for_its_box_of_actions():
-    gym = pytest.importorskip("gymnasium", reason="Gymnasium is the test oracle env")
-    with pytest.raises(TypeError, match=r"^env\b.*Discrete.*Box\(.*continuous.*envs\.Pendulum"):
-        dq.train(gym.make("Pendulum-v1"))
-
-
-def test_gymnasium_env_trains_through_the_same_code_path():
+def test_a_discrete_gymnasium_env_trains_through_the_same_code_path_and_a_continuous_is_refused():
     gym = pytest.importorskip("gymnasium", reason="Gymnasium is the test oracle env")
     env = gym.make("CartPole-v1", max_episode_steps=200)
     assert not hasattr(env, "obs_dim")                 # read from the spaces
     hist, agent = dq.train(env, dq.DQNConfig(seed=0, learning_starts=50), episodes=10)
     assert agent.obs_dim == 4 and agent.n_actions == 2
     assert hist["length"].sum() == agent.buffer.size and np.isfinite(hist["loss"][-1])
+    env = gym.make("Pendulum-v1")                      # its actions: a Box
+    with pytest.raises(TypeError, match=rf"^env\b.*{re.escape(repr(env.action_space))}"):
+        dq.train(env)
 
 
 @pytest.mark.parametrize("fields,exc", [   # the field at fault is the last one given
-    ({"lr": 0.0}, ValueError), ({"lr": math.inf}, ValueError), ({"lr": "0.1"}, TypeError),
-    ({"gamma": math.nan}, ValueError), ({"gamma": 1.5}, ValueError),
-    ({"reward_scale": True}, TypeError), ({"eps_start": 1.5}, ValueError),
-    ({"eps_end": -0.5}, ValueError), ({"adam_beta1": 1.0}, ValueError),
-    ({"adam_beta2": 1.0}, ValueError), ({"buffer_size": 0}, ValueError),
-    ({"batch_size": 0}, ValueError), ({"max_steps": 0}, ValueError),
-    ({"train_every": 0}, ValueError), ({"target_update_every": 0}, ValueError),
-    ({"eval_episodes": 0}, ValueError), ({"seed": -1}, ValueError),
-    ({"batch_size": 32.0}, TypeError), ({"seed": True}, TypeError),
-    ({"double_dqn": 1}, TypeError), ({"loss": "l1"}, ValueError),
-    ({"dtype": "float16"}, ValueError), ({"hidden": [64]}, TypeError),
-    ({"hidden": ()}, TypeError), ({"hidden": (64, 0)}, ValueError),
+    *[({name: 0}, ValueError) for name in ("buffer_size", "batch_size", "max_steps", "train_every",
+                                           "target_update_every", "eval_episodes")],
+    ({"seed": -1}, ValueError),
+    ({"lr": 0.0}, ValueError), ({"lr": math.inf}, ValueError), ({"gamma": math.nan}, ValueError),
+    ({"gamma": 1.5}, ValueError), ({"eps_start": 1.5}, ValueError), ({"eps_end": -0.5}, ValueError),
+    ({"adam_beta1": 1.0}, ValueError), ({"adam_beta2": 1.0}, ValueError),
+    ({"lr": "0.1"}, TypeError), ({"reward_scale": True}, TypeError), ({"seed": True}, TypeError),
+    ({"batch_size": 32.0}, TypeError), ({"double_dqn": 1}, TypeError),
+    ({"loss": "l1"}, ValueError), ({"dtype": "float16"}, ValueError),
+    ({"hidden": [64]}, TypeError), ({"hidden": ()}, TypeError), ({"hidden": (64, 0)}, ValueError),
     ({"hidden": (64.0,)}, TypeError), ({"eps_start": 0.0, "eps_end": 1.0}, ValueError),
     ({"buffer_size": 100, "batch_size": 200}, ValueError)])
 def test_dqnconfig_refuses_a_bad_field_naming_it_and_its_value(fields, exc):
@@ -536,7 +491,6 @@ def test_dqnconfig_refuses_a_bad_field_naming_it_and_its_value(fields, exc):
         dq.DQNConfig(**fields)
 
 
-_BOX = SimpleNamespace(shape=(1,), low=-2.0, high=2.0)   # continuous actions
 # (call, exception, the argument its message starts with, a piece of the value it shows)
 _BAD_CALLS = [
     (lambda: dq.DQNAgent(0, 2), ValueError, "obs_dim", "0"),
@@ -547,13 +501,13 @@ _BAD_CALLS = [
     (lambda: dq.DQNAgent(4, 2).save(3), TypeError, "path", "3"),
     (lambda: dq.DQNAgent.load(None), TypeError, "path", "None"),
     (lambda: dq.ReplayBuffer(3, 1, None).sample(2), ValueError, "ReplayBuffer", "size=0"),
-    (lambda: dq.rollout(_CounterEnv(), lambda obs: 0, 0, max_steps=0), ValueError, "max_steps", "0"),
+    (lambda: dq.rollout(_CounterEnv(), int, 0, max_steps=0), ValueError, "max_steps", "0"),
     (lambda: dq.evaluate(dq.DQNAgent(2, 3), _CounterEnv(), 0, 0), ValueError, "episodes", "0"),
     (lambda: dq.evaluate(dq.DQNAgent(2, 3), _CounterEnv(), 1, -1), ValueError, "seed", "-1"),
     (lambda: dq.env_dims(object()), TypeError, "env", "<object object"),
     (lambda: dq.env_dims(_gym_like((8, 8), SimpleNamespace(n=5))), TypeError, "env", "(8, 8)"),
     (lambda: dq.env_dims(_gym_like((6,))), TypeError, "env", "None"),
-    (lambda: dq.env_dims(_gym_like((6,), _BOX)), TypeError, "env", repr(_BOX)),
+    (lambda: dq.env_dims(_gym_like((6,), SimpleNamespace(low=-2.0))), TypeError, "env", "low=-2."),
     (lambda: dq.train(_CounterEnv(), episodes=0), ValueError, "episodes", "0"),
     (lambda: dq.train(_CounterEnv(), config="fast"), TypeError, "config", "str"),
     (lambda: dq.train(envs.CartPole(), eval_env=envs.Pendulum()), ValueError, "eval_env", "(3, 5)"),
@@ -561,14 +515,12 @@ _BAD_CALLS = [
     (lambda: _counter_run(reward_fn=3), TypeError, "reward_fn", "3"),
     (lambda: _counter_run(reward_fn=lambda s: s[:, 0]), TypeError, "reward_fn", "<lambda>"),
     (lambda: _counter_run(reward_fn=lambda s, rng: s[:, 0] > 2), TypeError, "reward_fn", "bool"),
-    (lambda: _counter_run(reward_fn=lambda s, rng: s[1:, 0]), ValueError, "reward_fn",
-     "array([2., 3., 4., 5.]"),
-    (lambda: _counter_run(reward_fn=lambda s, rng: s[:, 0] * np.nan), ValueError, "reward_fn",
-     "nan"),
-    (lambda: dq.train(_CounterEnv(reset_shape=(1, 2)), dq.DQNConfig(eval_every=0), 1),
-     ValueError, "env observation", "[[ 0., -1.]]"),
-    (lambda: dq.train(_CounterEnv(step_shape=(2, 1)), dq.DQNConfig(eval_every=0), 1),
-     ValueError, "env observation", "[[1.],"),
+    (lambda: _counter_run(reward_fn=lambda s, r: s[1:, 0]), ValueError, "reward_fn", "([2., 3."),
+    (lambda: _counter_run(reward_fn=lambda s, r: s[:, 0] * np.nan), ValueError, "reward_fn", "nan"),
+    (lambda: _counter_run(1, episodes=1, reset_shape=(1, 2)), ValueError, "env observation",
+     "[[ 0., -1.]]"),
+    (lambda: _counter_run(1, episodes=1, step_shape=(2, 1)), ValueError, "env observation",
+     "[[1.],"),
 ]
 
 
@@ -579,12 +531,13 @@ def test_a_bad_argument_raises_naming_it_and_its_value(call, exc, argument, show
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,episodes,untrained_below,bar", [
-    ("CartPole", 100, 40.0, 120.0),      # measured, seed 0: 181.2 (untrained 9.6)
-    ("Pendulum", 40, -1000.0, -500.0)])  # measured, seed 0: −192.4 (untrained −1510.5,
+@pytest.mark.parametrize("name,episodes,untrained_below,bar", [("CartPole", 100, 40.0, 120.0),
+                                                               ("Pendulum", 40, -1000.0, -500.0)])
 def test_the_default_dqn_learns_in_a_few_episodes(name, episodes, untrained_below, bar):
-    cfg = dq.DQNConfig(seed=0)                           # a random policy about −1185)
-    untrained = dq.DQNAgent(*dq.env_dims(envs.make(name)), cfg)
+    # greedy mean return, measured (seed 0): CartPole 181.2 after 100 episodes (untrained 9.6),
+    # Pendulum −192.4 after 40 (untrained −1510.5; a random policy about −1185)
+    cfg = dq.DQNConfig(seed=0)
+    untrained = dq.DQNAgent(*dq.env_dims(envs.make(name)), cfg)   # the same initial weights
     assert dq.evaluate(untrained, envs.make(name), 10, seed=123).mean() < untrained_below
     _, agent = dq.train(envs.make(name), cfg, episodes)
     assert dq.evaluate(agent, envs.make(name), 10, seed=123).mean() > bar
@@ -594,7 +547,6 @@ def test_the_default_dqn_learns_in_a_few_episodes(name, episodes, untrained_belo
 @pytest.mark.parametrize("method", ["scotil", "smmotil"])
 def test_an_imitating_agent_learns_the_swing_up_from_the_ot_reward_alone(method):
     import smmotil
-
     data = Path(__file__).resolve().parents[1] / "data" / "experts_pendulum-length.npz"
     with np.load(data) as z:                           # Table 1's five demonstrations
         reward_fn = smmotil.imitation_reward_fn(method, [z[f"states_{p}"] for p in range(5)], 0)

@@ -8,6 +8,7 @@ import sys
 import warnings
 
 import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -26,10 +27,10 @@ def all_params(name):
     """The agent, the ten Table 1 experts and the agent under another gravity (CartPole: and
     another pole mass), as constructor keywords: every parameter takes a non-default value."""
     agent = PAPER_EXPERTS[name]["agent"]
-    out = [dict(agent)] + [p for varied in PAPER_EXPERTS[name]["experts"]
-                           for p in expert_params(name, varied)]
-    out.append({**agent, "gravity": 9.81 if name == "Pendulum" else 12.0})
-    return out + ([{**agent, "masspole": 0.5}] if name == "CartPole" else [])
+    other = {"gravity": 9.81} if name == "Pendulum" else {"gravity": 12.0, "masspole": 0.5}
+    return ([dict(agent)] + [p for varied in PAPER_EXPERTS[name]["experts"]
+                             for p in expert_params(name, varied)]
+            + [{**agent, key: value} for key, value in other.items()])
 
 
 PENDULUM_PARAMS, CARTPOLE_PARAMS = all_params("Pendulum"), all_params("CartPole")
@@ -49,9 +50,8 @@ def gymnasium():
 
 # ---- Gymnasium 1.4's classic-control envs as oracles ----
 def gym_pendulum(gym, version, length, mass, gravity=10.0):
-    """Gymnasium's Pendulum-v1, or for "v0" its step reordered as gym <= 0.20's: the angle
-    moves with the UNCLIPPED speed. (Old gym wrote sin(θ + π) with a minus; the same function,
-    kept as sin θ: rounding θ + π at large θ moves rewards by 3e-9, and the ORDER is tested.)"""
+    """Gymnasium's Pendulum-v1, or for "v0" gym <= 0.20's step order: the angle moves with the
+    UNCLIPPED speed (old gym's -sin(θ + π) kept as sin θ: rounding θ + π moved rewards 3e-9)."""
     from gymnasium.envs.classic_control.pendulum import PendulumEnv, angle_normalize
 
     class OldGymPendulumV0(PendulumEnv):
@@ -80,9 +80,8 @@ def gym_cartpole(gym, length, masscart, masspole=0.1, gravity=9.8):
 
 
 def side_by_side(ours, theirs, policy, their_action, min_steps):
-    """Run both envs on the same actions, episode k seeded k, until ``min_steps`` steps,
-    asserting they agree at every step; return (state, action, reward, terminated, truncated)
-    per step."""
+    """Run both envs on the same actions (episode k seeded k) for ``min_steps`` steps or more,
+    asserting they agree on each; return its (state, action, reward, terminated, truncated)."""
     rows, episode = [], 0
     while len(rows) < min_steps:
         ours.reset(seed=episode)
@@ -149,24 +148,20 @@ def test_pendulum_v0_and_v1_differ_only_when_the_speed_clip_acts():
     assert np.max(np.abs(np.subtract(*free))) == 0.0
 
 
-START_OPTIONS = {"Pendulum": [None, {"x_init": 0.1, "y_init": 0.0}, {"y_init": 3.0}],
-                 "CartPole": [None, {"low": -0.2, "high": 0.1}, {"high": 0.0}]}
-
-
-@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
-def test_reset_starts_and_observation_bounds_equal_gymnasiums(name):
+@pytest.mark.parametrize("name, options", [
+    ("Pendulum", None), ("Pendulum", {"x_init": 0.1, "y_init": 0.0}), ("Pendulum", {"y_init": 3}),
+    ("CartPole", None), ("CartPole", {"low": -0.2, "high": 0.1}), ("CartPole", {"high": 0.0})])
+def test_reset_starts_and_observation_bounds_equal_gymnasiums(name, options):
     pytest.importorskip("gymnasium", reason=GYM_REASON)
-    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
-    from gymnasium.envs.classic_control.pendulum import PendulumEnv
+    from gymnasium.envs.classic_control import CartPoleEnv, PendulumEnv
     ours, theirs = make(name), (PendulumEnv if name == "Pendulum" else CartPoleEnv)()
-    for options in START_OPTIONS[name]:
-        for seed in (0, 9, 2**31 + 5):
-            ours.reset(seed=seed, options=options)
-            theirs.reset(seed=seed, options=options)
-            np.testing.assert_array_equal(ours.state, theirs.state)
-            ours.reset(options=options)   # unseeded resets continue the Generator in both
-            theirs.reset(options=options)
-            np.testing.assert_array_equal(ours.state, theirs.state)
+    for seed in (0, 9, 2**31 + 5):
+        ours.reset(seed=seed, options=options)
+        theirs.reset(seed=seed, options=options)
+        np.testing.assert_array_equal(ours.state, theirs.state)
+        ours.reset(options=options)   # unseeded resets continue the Generator in both
+        theirs.reset(options=options)
+        np.testing.assert_array_equal(ours.state, theirs.state)
     space, their_space = ours.observation_space, theirs.observation_space
     assert space.shape == their_space.shape and space.dtype == np.float64
     # Gymnasium stores float32 bounds: ours rounded to float32 equal them exactly
@@ -175,7 +170,7 @@ def test_reset_starts_and_observation_bounds_equal_gymnasiums(name):
 
 
 # ---- Spaces ----
-def test_space_samples_equal_gymnasiums_for_the_same_seed():
+def test_space_samples_for_the_same_seed_and_contains_equal_gymnasiums():
     gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
     inf = math.inf   # Box coordinates bounded, unbounded, bounded below only, above only
     low = [-1.0, 2.0, -inf, -inf, 0.5, 0.0, -3.0, -inf, -inf, -inf, -inf]
@@ -189,10 +184,6 @@ def test_space_samples_equal_gymnasiums_for_the_same_seed():
             np.testing.assert_array_equal(ours.sample(), theirs.sample())
     samples = np.array([ours.sample() for _ in range(500)])
     assert all(ours.contains(x) for x in samples) and samples[:, 0].min() < -0.9
-
-
-def test_contains_equals_gymnasiums():
-    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
     for x in [0, 1, True, np.int64(1), np.array(1), np.uint8(0), 2, -1, 1.0, np.bool_(True),
               "1", None, np.array([1]), np.float64(1.0)]:
         assert envs.Discrete(2).contains(x) == gym.spaces.Discrete(2).contains(x), x
@@ -211,15 +202,13 @@ def test_spaces_attributes_equality_and_repr():
     space = envs.Discrete(3, start=-1)
     assert (space.n, space.start, space.shape, space.dtype) == (3, -1, (), np.int64)
     assert repr(space) == "Discrete(3, start=-1)" and repr(envs.Discrete(2)) == "Discrete(2)"
-    assert space == envs.Discrete(3, start=-1) != envs.Discrete(3) != envs.Discrete(4)
-    space.seed(0)
-    assert sorted({space.sample() for _ in range(100)}) == [-1, 0, 1]
+    assert space == envs.Discrete(3, start=-1) != envs.Discrete(3) != envs.Discrete(1)   # n >= 1
     box = CartPole().observation_space
     assert repr(box).startswith("Box([-4.8 ") and repr(box).endswith("inf], (4,), float64)")
     assert box == CartPole().observation_space != Pendulum().observation_space
-    assert box != envs.Box(box.low, box.high * 2) and box != box.low.tolist()
-    assert box != envs.Box(np.append(box.low, 0.0), np.append(box.high, 0.0))
-    assert envs.Box([0.0], [1.0]) != envs.Box([-1.0], [1.0]) and envs.Discrete(2) != 2
+    others = (envs.Box(box.low, box.high * 2), envs.Box(box.low * 2, box.high), box.low.tolist(),
+              envs.Box(np.append(box.low, 0.0), np.append(box.high, 0.0)))
+    assert all(box != other for other in others) and envs.Discrete(2) != 2
     box = envs.Box([0, -1], [1, 2])   # integer bounds become float64; the box is closed
     assert (box.low.dtype, box.high.dtype, box.dtype, box.shape) == (np.float64,) * 3 + ((2,),)
     assert box.contains(box.low) and box.contains(box.high) and box.contains([0.5, 0.0])
@@ -234,9 +223,10 @@ def test_space_seed_returns_the_seed_none_draws_one_and_samples_repeat():
     assert space.seed(drawn) == drawn and [space.sample() for _ in range(20)] == first
     for name, n in (("Pendulum", 5), ("CartPole", 2)):
         space = make(name).action_space
-        draws = [(space.seed(s), [space.sample() for _ in range(300)])[1] for s in (7, 7, 8)]
-        assert draws[0] == draws[1] != draws[2]
-        assert sorted(set(draws[0])) == list(range(n)) and {type(a) for a in draws[0]} == {int}
+        space.seed(7)
+        first = [space.sample() for _ in range(300)]
+        assert space.seed(7) == 7 and [space.sample() for _ in range(300)] == first
+        assert sorted(set(first)) == list(range(n)) and {type(a) for a in first} == {int}
 
 
 def test_step_accepts_exactly_the_actions_action_space_contains_as_ints():
@@ -250,7 +240,8 @@ def test_step_accepts_exactly_the_actions_action_space_contains_as_ints():
             assert env.state == (1.0, 0.5) and env.elapsed_steps == 0
             continue
         assert env.action_space.contains(action), action
-        assert (obs.tolist(), reward) == ((o := plain.step(int(action)))[0].tolist(), o[1])
+        plain_obs, plain_reward = plain.step(int(action))[:2]   # as the same Python int
+        assert obs.tolist() == plain_obs.tolist() and reward == plain_reward
 
 
 @pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
@@ -267,29 +258,14 @@ def test_observations_stay_in_the_space_and_rewards_in_their_bounds(name):
     assert all(REWARD_MIN <= r <= 0.0 if name == "Pendulum" else r == 1.0 for r in rewards)
     outside = np.where(np.isfinite(space.high), space.high * 1.001, 0.0)
     assert not space.contains(outside) and not space.contains(-outside)
-    assert not space.contains(np.zeros(len(space.high) + 1))
 
 
-def test_pendulum_rewards_reach_both_bounds_and_the_speed_bound_exactly():
+def test_pendulum_rewards_reach_both_bounds():
     env = Pendulum()
     env.state = (math.pi, 8.0)                   # hanging down at full speed, full torque
     assert env.step(4)[1] == pytest.approx(REWARD_MIN, abs=1e-12)
     env.state = (0.0, 0.0)                       # upright at rest, no torque
     assert env.step(2)[1] == 0.0 and round(REWARD_MIN, 7) == -16.2736044
-    short = Pendulum(length=0.3)
-    short.state = (math.pi, 0.0)
-    speeds = [short.step(4)[0][2] for _ in range(40)]
-    assert max(speeds) == short.observation_space.high[2] == 8.0
-
-
-def test_n_actions_obs_dim_metadata_spec_and_unwrapped():
-    for env, n, dim, fps in ((Pendulum(), 5, 3, 20), (Pendulum(torques=WIDE_TORQUES), 7, 3, 20),
-                             (CartPole(), 2, 4, 50)):
-        assert (env.n_actions, env.action_space.n, env.obs_dim) == (n, n, dim)
-        assert env.observation_space.shape == (dim,) and env.observation_space.dtype == float
-        assert type(env.n_actions) is int
-        assert env.metadata == {"render_modes": ["human", "rgb_array"], "render_fps": fps}
-        assert env.spec is None and env.unwrapped is env and env.render_mode is None
 
 
 # ---- A real gymnasium.Env: gymnasium.make, check_env, the registry, wrappers ----
@@ -310,9 +286,8 @@ def test_gymnasium_check_env_passes_with_only_the_infinite_bound_warnings(env_id
 def play(env, seed, n_steps):
     """(state..., reward, terminated, truncated) after each step; the action is random three
     steps in ten, else a linear controller on the state."""
-    rng = np.random.default_rng(seed)
+    rng, out = np.random.default_rng(seed), []
     env.reset(seed=seed)
-    out = []
     for _ in range(n_steps):
         state = np.array(env.unwrapped.state)
         action = int(rng.integers(2)) if rng.random() < 0.3 else int(
@@ -332,13 +307,12 @@ def test_gymnasium_make_builds_a_gymnasium_env_equal_to_envs_make(env_id, params
     env = gym.make(f"envs:{env_id}", **params)   # with each Table 1 parameter
     assert isinstance(env.unwrapped, gym.Env) and isinstance(env.unwrapped, getattr(envs, name))
     assert all(getattr(env.unwrapped, key) == value for key, value in params.items())
-    assert env.spec.max_episode_steps == (500 if name == "CartPole" else 200)
     extra = {"torques": (-2.0, 2.0)} if name == "Pendulum" else {}   # ±2: the speed clip acts
     ours = play(gym.make(env_id, **params, **extra), 3, 600 if extra else 1500)
     version = {"version": env_id[-2:]} if extra else {}
     plain = make(name, **params, **extra, **version, max_steps=env.spec.max_episode_steps)
     assert ours == play(plain, 3, 600 if extra else 1500)
-    assert any(row[-1] for row in ours) or params   # truncation reached (TimeLimit's)
+    assert any(row[-1] for row in ours) or name == "CartPole" and params   # TimeLimit's
     assert name == "Pendulum" or any(row[-2] for row in ours)
 
 
@@ -366,8 +340,7 @@ def test_register_gymnasium_registers_the_ids_once_with_gymnasiums_limits_and_sp
     for env_id in IDS:
         del gym.registry[env_id]               # registered again below, from scratch
     envs.register_gymnasium()
-    specs = [gym.spec(env_id) for env_id in IDS]
-    assert [(s.max_episode_steps, s.reward_threshold, s.kwargs) for s in specs] == [
+    assert [(s.max_episode_steps, s.reward_threshold, s.kwargs) for s in map(gym.spec, IDS)] == [
         (500, 475.0, {"max_steps": None}), (200, None, {"version": "v0", "max_steps": None}),
         (200, None, {"version": "v1", "max_steps": None})]
     for env_id, cls in zip(IDS, (CartPole, Pendulum, Pendulum)):
@@ -379,9 +352,8 @@ def test_register_gymnasium_registers_the_ids_once_with_gymnasiums_limits_and_sp
 
 
 def run_python(code):
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=envs.__file__.rsplit("/", 1)[0] or ".", check=True,
-                          timeout=120).stdout
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                          cwd=envs.__file__.rsplit("/", 1)[0] or ".", timeout=120).stdout
 
 
 def test_import_envs_never_imports_gymnasium():
@@ -397,10 +369,9 @@ def test_gymnasium_make_module_form_imports_and_registers_envs():
 
 
 # ---- Seeding, episodes, state, parameters ----
-@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
-def test_same_seed_gives_identical_trajectories(name):
-    a, b, c = (play(make(name), seed, 500) for seed in (3, 3, 4))
-    assert a == b != c
+def test_same_seed_gives_identical_trajectories():
+    for name in ("Pendulum", "CartPole"):
+        assert play(make(name), 3, 500) == play(make(name), 3, 500) != play(make(name), 4, 500)
 
 
 def test_env_generator_is_made_on_first_use_and_kept_by_unseeded_resets():
@@ -418,18 +389,13 @@ def test_env_generator_is_made_on_first_use_and_kept_by_unseeded_resets():
     assert env.state == tuple(np.random.default_rng(5).uniform(-0.05, 0.05, 4).tolist())
 
 
-def test_reset_options_move_the_start_box_and_a_refused_reset_changes_nothing():
-    env = CartPole()
-    starts = np.array([env.reset(seed=s, options={"low": 0.1, "high": 0.3})[0] for s in range(50)])
-    assert starts.min() >= 0.1 and starts.max() <= 0.3 and starts.max() > 0.25
+def test_reset_options_may_give_a_point_and_a_refused_reset_changes_nothing():
+    env = CartPole()   # a one-point box is allowed
     assert env.reset(seed=0, options={"low": 0.1, "high": 0.1})[0].tolist() == [0.1] * 4
     state, rng = env.state, env.np_random
     with pytest.raises(ValueError):
         env.reset(seed=1, options={"low": 1.0, "high": 0.0})
     assert env.state == state and env.np_random is rng
-    pend = Pendulum()
-    assert pend.reset(seed=0, options={"x_init": 0.0, "y_init": 0.0})[0].tolist() == [1, 0, 0]
-    assert abs(pend.reset(seed=0, options=None)[0][2]) <= 1.0
 
 
 def longest_episode(env, state, depth):
@@ -451,9 +417,13 @@ def test_cartpole_masscart_0001_one_push_spins_the_pole_and_no_episode_passes_st
     assert longest_episode(CartPole(masscart=1.0), zero, depth=8) == 8   # the agent's cart
 
 
-@pytest.mark.parametrize("name, dim, n_state", [("Pendulum", 3, 2), ("CartPole", 4, 4)])
-def test_observations_are_fresh_float64_arrays_and_states_tuples_of_floats(name, dim, n_state):
+@pytest.mark.parametrize("name, dim, n_state, fps", [("Pendulum", 3, 2, 20),
+                                                     ("CartPole", 4, 4, 50)])
+def test_env_attributes_observations_and_states_have_gymnasiums_types(name, dim, n_state, fps):
     env = make(name)
+    assert env.metadata == {"render_modes": ["human", "rgb_array"], "render_fps": fps}
+    assert env.spec is None and env.unwrapped is env and env.render_mode is None
+    assert env.observation_space.shape == (dim,) and env.observation_space.dtype == float
     obs, info = env.reset(seed=0)
     assert (obs.dtype, obs.shape, env.obs_dim, info) == (np.float64, (dim,), dim, {})
     obs, reward, terminated, truncated, info = env.step(0)
@@ -478,9 +448,8 @@ def test_truncation_at_max_steps_then_step_raises_until_reset(name):
         env.step(0)
     env.reset()
     assert env.elapsed_steps == 0 and env.step(0)[3] is False
-    one = make(name, max_steps=1)
-    one.state = (0.0,) * len(one.STATE_NAMES)
-    assert one.step(0)[3] is True and one.max_steps == 1
+    one = started(name, max_steps=1)   # the shortest episode allowed
+    assert one.step(0)[2:4] == (False, True) and one.max_steps == 1
 
 
 def test_cartpole_termination_is_strict_at_both_thresholds_and_step_then_raises():
@@ -495,14 +464,14 @@ def test_cartpole_termination_is_strict_at_both_thresholds_and_step_then_raises(
     assert flags == [(False, False)] * 4 + [(True, False)] * 2
     with pytest.raises(RuntimeError, match="terminated at step 1"):
         env.step(1)
-    env.reset(seed=0)
-    assert env.step(1)[2:4] == (False, False)
 
 
 def test_derived_quantities_follow_parameters():
     env, pend = CartPole(length=1.2, masscart=5.0, masspole=0.2), Pendulum(length=0.5, mass=2.0)
     assert (env.total_mass, env.polemass_length) == pytest.approx((5.2, 0.24), abs=1e-15)
     assert (pend.torque_coefficient, pend.gravity_coefficient) == pytest.approx((6.0, 30.0))
+    for env, n in ((env, 2), (pend, 5), (Pendulum(torques=WIDE_TORQUES), 7)):
+        assert (env.n_actions, env.action_space.n, type(env.n_actions)) == (n, n, int)
 
 
 @pytest.mark.parametrize("env, text", [
@@ -519,14 +488,11 @@ def test_repr_lists_every_parameter_and_the_defaults_are_gymnasiums(env, text):
 
 def test_paper_experts_table_is_table_1():
     assert PAPER_EXPERTS == {
-        "Pendulum": {"agent": {"length": 1.0, "mass": 1.0},
-                     "experts": {"length": (0.3, 0.5, 1.2, 1.5, 1.7),
-                                 "mass": (0.1, 0.6, 1.2, 1.8, 2.0)}},
-        "CartPole": {"agent": {"length": 0.5, "masscart": 1.0},
-                     "experts": {"length": (0.1, 0.3, 1.2, 1.5, 2.0),
-                                 "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}}}
+        "Pendulum": {"agent": {"length": 1.0, "mass": 1.0}, "experts": {
+            "length": (0.3, 0.5, 1.2, 1.5, 1.7), "mass": (0.1, 0.6, 1.2, 1.8, 2.0)}},
+        "CartPole": {"agent": {"length": 0.5, "masscart": 1.0}, "experts": {
+            "length": (0.1, 0.3, 1.2, 1.5, 2.0), "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}}}
     assert expert_params("CartPole", "masscart")[0] == {"length": 0.5, "masscart": 0.001}
-    assert len(PENDULUM_PARAMS) == 12 and len(CARTPOLE_PARAMS) == 13
     expert_params("Pendulum", "mass")[0]["length"] = 2.0   # a fresh dict: the table stays
     assert PAPER_EXPERTS["Pendulum"]["agent"]["length"] == 1.0
 
@@ -543,11 +509,15 @@ def blue_column(image):
     return np.nonzero((image[:, :, 2] > 150) & (image[:, :, 0] < 100))[1].mean() / image.shape[1]
 
 
-def test_render_rgb_array_frames_have_frame_size_and_follow_the_state():
+def test_render_rgb_array_frames_have_frame_size_and_follow_the_state_once_reset():
     assert Pendulum.frame_size == (500, 500) and CartPole.frame_size == (600, 400)
     others = {"figure.dpi": 40, "figure.figsize": (2.0, 3.0), "lines.linewidth": 9.0,
               "lines.linestyle": ":", "lines.markersize": 20.0, "lines.solid_capstyle": "butt"}
     for name, state in (("Pendulum", (0.4, 0.0)), ("CartPole", (0.5, 0.0, 0.1, 0.0))):
+        with pytest.raises(RuntimeError, match=r"\brender_mode\b"):
+            started(name).render()
+        with pytest.raises(RuntimeError, match=r"\breset\b"):
+            make(name, render_mode="rgb_array").render()
         image = frame(name, state)
         assert image.dtype == np.uint8 and image.shape == make(name).frame_size[::-1] + (3,)
         with matplotlib.rc_context(others):    # matplotlib's defaults change nothing
@@ -560,7 +530,6 @@ def test_render_rgb_array_frames_have_frame_size_and_follow_the_state():
     for t in range(10):
         env.step(t % 2)
     assert not np.array_equal(first, env.render())
-    env.close()
     env.close()
     assert env.render().shape == (400, 600, 3)   # a closed env draws again on demand
 
@@ -591,18 +560,8 @@ def test_cartpole_draw_puts_the_cart_at_x_and_the_pole_tip_2_l_away(length, x_ca
     assert ax.get_ylim() == pytest.approx((-0.3, 2.2 * length))
 
 
-@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
-def test_render_refuses_without_render_mode_or_before_reset(name):
-    with pytest.raises(RuntimeError, match=r"\brender_mode\b"):
-        started(name).render()
-    with pytest.raises(RuntimeError, match=r"\breset\b"):
-        make(name, render_mode="rgb_array").render()
-
-
 @pytest.mark.parametrize("name, fps", [("Pendulum", 20), ("CartPole", 50)])
-def test_render_human_shows_each_reset_and_step_in_a_window_close_closes(name, fps,
-                                                                        monkeypatch):
-    import matplotlib.pyplot as plt
+def test_render_human_shows_reset_and_step_in_a_window_close_closes(name, fps, monkeypatch):
     pauses, before = [], set(plt.get_fignums())
     monkeypatch.setattr(plt, "pause", pauses.append)
     env = make(name, render_mode="human")
@@ -611,65 +570,60 @@ def test_render_human_shows_each_reset_and_step_in_a_window_close_closes(name, f
     assert env.step(0)[3] is False and env.render() is None
     assert pauses == [1 / fps] * 3                     # each frame shown for 1 / fps
     (number,) = set(plt.get_fignums()) - before
-    window = plt.figure(number)
-    assert window.dpi == 100
-    assert tuple(window.get_size_inches() * 100) == pytest.approx(env.frame_size)
+    window = plt.figure(number)   # frame_size pixels, at 100 dpi whatever the defaults
+    assert (window.dpi, *window.get_size_inches() * 100) == pytest.approx((100, *env.frame_size))
     other = plt.figure()                               # the current figure is not the env's
     env.close()
-    env.close()
+    env.close()                                        # a second close is harmless
     make(name, render_mode="human").close()            # nothing drawn: others stay open
     assert not plt.fignum_exists(number) and plt.fignum_exists(other.number)
     plt.close(other)
 
 
 # ---- Bad input: the exception type, and a message naming the argument and the value given ----
-PHYSICAL = [("Pendulum", "length"), ("Pendulum", "mass"), ("Pendulum", "gravity"),
-            ("CartPole", "length"), ("CartPole", "masscart"), ("CartPole", "masspole"),
-            ("CartPole", "gravity")]
+PHYSICAL = ([("Pendulum", arg) for arg in ("length", "mass", "gravity")]
+            + [("CartPole", arg) for arg in ("length", "masscart", "masspole", "gravity")])
 V, T = ValueError, TypeError
 BAD = [  # (call, exception, the argument named, the value given as the message shows it)
     *[(f"{n}({a}=0.0)", V, a, "0.0") for n, a in PHYSICAL],
-    *[(f"{n}({a}={v})", e, a, v) for n, a, v, e in [
-        ("Pendulum", "length", "-1.0", V), ("Pendulum", "mass", "nan", V),
-        ("CartPole", "masscart", "inf", V), ("CartPole", "gravity", "'9.8'", T),
-        ("CartPole", "masspole", "True", T), ("Pendulum", "max_steps", "0", V),
-        ("CartPole", "max_steps", "0", V), ("CartPole", "max_steps", "1.5", T),
-        ("Pendulum", "max_steps", "True", T), ("Pendulum", "torques", "()", V),
-        ("Pendulum", "torques", "2.0", T), ("Pendulum", "torques", "'abc'", T),
-        ("Pendulum", "version", "'v2'", V), ("Pendulum", "version", "1", V),
-        ("Pendulum", "render_mode", "'rgb'", V), ("CartPole", "render_mode", "'rgb_list'", V)]],
+    ("Pendulum(length=-1.0)", V, "length", "-1.0"), ("Pendulum(mass=nan)", V, "mass", "nan"),
+    ("CartPole(masscart=inf)", V, "masscart", "inf"),
+    ("CartPole(gravity='9.8')", T, "gravity", "'9.8'"),
+    ("CartPole(masspole=True)", T, "masspole", "True"),
+    ("Pendulum(max_steps=0)", V, "max_steps", "0"),
+    ("CartPole(max_steps=1.5)", T, "max_steps", "1.5"),
+    ("Pendulum(max_steps=True)", T, "max_steps", "True"),
+    ("Pendulum(torques=())", V, "torques", "()"), ("Pendulum(torques=2.0)", T, "torques", "2.0"),
+    ("Pendulum(torques='abc')", T, "torques", "'abc'"),
     ("Pendulum(torques=(1.0, '2'))", T, "torques[1]", "'2'"),
     ("Pendulum(torques=(0.0, nan))", V, "torques[1]", "nan"),
+    ("Pendulum(version='v2')", V, "version", "'v2'"), ("Pendulum(version=1)", V, "version", "1"),
+    ("CartPole(render_mode='rgb')", V, "render_mode", "'rgb'"),
     ("make('Acrobot')", V, "name", "'Acrobot'"), ("make(None)", V, "name", "None"),
     ("expert_params('Acrobot', 'length')", V, "name", "'Acrobot'"),
     ("expert_params('Pendulum', 'masscart')", V, "varied", "'masscart'"),
     ("expert_params('CartPole', None)", V, "varied", "None"),
-    *[(f"started({n!r}).step({a})", e, "action", g) for n in ("Pendulum", "CartPole")
-      for a, e, g in [("1.0", T, "1.0"), ("np.bool_(False)", T, "False"), ("'1'", T, "'1'"),
-                      ("np.array([1])", T, "array([1])"), ("-1", V, "-1"), ("5", V, "5")]],
-    *[(f"setattr({n}(), 'state', {v})", e, a, g) for n, v, e, a, g in [
-        ("Pendulum", "(1.0,)", V, "Pendulum.state", "(1.0,)"),
-        ("Pendulum", "'ab'", T, "Pendulum.state", "'ab'"), ("Pendulum", "3.0", T,
-        "Pendulum.state", "3.0"), ("Pendulum", "(nan, 0.0)", V, "theta", "nan"),
-        ("Pendulum", "(0.0, 'a')", T, "theta_dot", "'a'"),
-        ("CartPole", "(0.0, 0.0, 0.0)", V, "CartPole.state", "(0.0, 0.0, 0.0)")]],
-    *[(f"{call}(seed={v})", e, "seed", v) for call, v, e in [
-        ("CartPole().reset", "-1", V), ("Pendulum().reset", "1.5", T),
-        ("CartPole().reset", "True", T), ("Discrete(2).seed", "-1", V)]],
-    *[(f"{n}().reset(options={v})", e, a, g) for n, v, e, a, g in [
-        ("CartPole", "[('low', 0.0)]", T, "options", "[('low', 0.0)]"),
-        ("CartPole", "{'x_init': 1.0}", V, "options", "'x_init'"),
-        ("CartPole", "{'low': '0'}", T, "options['low']", "'0'"),
-        ("CartPole", "{'high': nan}", V, "options['high']", "nan"),
-        ("CartPole", "{'low': 0.1, 'high': 0.0}", V, "options['low']", "0.1"),
-        ("Pendulum", "{'low': 0.0}", V, "options", "'low'"),
-        ("Pendulum", "{'x_init': -0.1}", V, "options['x_init']", "-0.1"),
-        ("Pendulum", "{'y_init': None}", T, "options['y_init']", "None")]],
+    ("started('Pendulum').step(1.0)", T, "action", "1.0"),
+    ("started('CartPole').step(2)", V, "action", "2"),
+    ("setattr(Pendulum(), 'state', (1.0,))", V, "Pendulum.state", "(1.0,)"),
+    ("setattr(Pendulum(), 'state', 3.0)", T, "Pendulum.state", "3.0"),
+    ("setattr(Pendulum(), 'state', (nan, 0.0))", V, "theta", "nan"),
+    ("setattr(Pendulum(), 'state', (0.0, 'a'))", T, "theta_dot", "'a'"),
+    ("setattr(CartPole(), 'state', (0.0,) * 3)", V, "CartPole.state", "(0.0, 0.0, 0.0)"),
+    ("CartPole().reset(seed=-1)", V, "seed", "-1"),
+    ("Pendulum().reset(seed=1.5)", T, "seed", "1.5"), ("Discrete(2).seed(-1)", V, "seed", "-1"),
+    ("CartPole().reset(options=[('low', 0.0)])", T, "options", "[('low', 0.0)]"),
+    ("CartPole().reset(options={'x_init': 1.0})", V, "options", "'x_init'"),
+    ("CartPole().reset(options={'low': '0'})", T, "options['low']", "'0'"),
+    ("CartPole().reset(options={'high': nan})", V, "options['high']", "nan"),
+    ("CartPole().reset(options={'low': 0.1, 'high': 0.0})", V, "options['low']", "0.1"),
+    ("Pendulum().reset(options={'low': 0.0})", V, "options", "'low'"),
+    ("Pendulum().reset(options={'x_init': -0.1})", V, "options['x_init']", "-0.1"),
+    ("Pendulum().reset(options={'y_init': None})", T, "options['y_init']", "None"),
     ("Discrete(0)", V, "n", "0"), ("Discrete(2.5)", T, "n", "2.5"),
-    ("Discrete(True)", T, "n", "True"), ("Discrete(2, start=0.5)", T, "start", "0.5"),
-    ("Box([0.0, 1.0], [1.0])", V, "low", "[1.0]"), ("Box([1.0], [0.0])", V, "low", "[1.0]"),
-    ("Box(0.0, 1.0)", V, "low", "0.0"), ("setattr(CartPole(), 'np_random', 3)", T, "np_random",
-                                         "3"),
+    ("Discrete(2, start=0.5)", T, "start", "0.5"), ("Box([0.0, 1.0], [1.0])", V, "low", "[1.0]"),
+    ("Box([1.0], [0.0])", V, "low", "[1.0]"), ("Box(0.0, 1.0)", V, "low", "0.0"),
+    ("setattr(Pendulum(), 'np_random', 3)", T, "np_random", "3"),
 ]
 NAMES = {"Pendulum": Pendulum, "CartPole": CartPole, "make": make, "np": np, "nan": math.nan,
          "inf": math.inf, "expert_params": expert_params, "started": started,

@@ -23,17 +23,14 @@ def test_a_missing_or_damaged_json_names_the_file_and_the_command(tmp_path, cont
 
 
 def test_a_json_of_other_code_is_loaded_with_a_note_naming_the_changed_file(tmp_path, capsys):
-    code = tmp_path / "mod.py"
+    code, path = tmp_path / "mod.py", tmp_path / "summary.json"
     code.write_text("x = 1\n")
-    path = tmp_path / "summary.json"
     path.write_text(json.dumps({"code": figures.sweep.code_digests([code]), "n": 3}))
-    assert figures.load_saved(path, "cmd", [code])["n"] == 3
-    code.write_text("x = 1  # a comment changes no result\n")
-    assert figures.load_saved(path, "cmd", [code])["n"] == 3
-    assert capsys.readouterr().out == ""
-    code.write_text("x = 22\n")
-    assert figures.load_saved(path, "cmd", [code])["n"] == 3
-    assert "mod.py changed" in capsys.readouterr().out
+    for text, note in (("x = 1\n", False), ("x = 1  # a comment changes no result\n", False),
+                       ("x = 22\n", True)):   # only a change of the code is noted
+        code.write_text(text)
+        assert figures.load_saved(path, "cmd", [code])["n"] == 3
+        assert ("mod.py changed" in capsys.readouterr().out) == note
 
 
 def _summary(settings=("pendulum-length", "cartpole-length", "cartpole-mass")):

@@ -1,8 +1,7 @@
-"""Tests of reproduce.py, the script: each option reaches the job it is meant for, where each
-job writes, every check before any work, and `python reproduce.py` in real processes, each
-bounded in time: reruns redo only what changed, each module loads once, and real signals in
-every phase (import, runs, closing) end it with one line."""
+"""Tests of reproduce.py: each option reaches its job, where each job writes, the checks before
+any work, and real processes (reruns redo only what changed, modules load once, signals)."""
 
+import contextlib
 import dataclasses
 import fcntl
 import json
@@ -15,7 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import reproduce
@@ -25,73 +23,53 @@ REPO = Path(__file__).resolve().parent.parent
 TINY_JOB = ["--settings", "pendulum-length", "--methods", "random", "--seeds", "1",
             "--episodes", "3", "--workers", "1"]
 
-
-@pytest.fixture
-def plots(monkeypatch):
-    """Figures are test_figures.py's: here they are recorded, not drawn."""
-    calls = []
-    monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: calls.append(folder))
-    return calls
-
-
 @pytest.fixture
 def no_experts(monkeypatch):
     """Fail the test if any expert is loaded or trained."""
     monkeypatch.setattr(experts, "ensure_experts", lambda *a, **k: pytest.fail("experts before checks"))
     monkeypatch.setattr(experts, "train_expert", lambda *a, **k: pytest.fail("expert trained"))
 
-
 def usage_error(argv, capsys):
     """The stderr of `reproduce.main(argv)`, which must exit with status 2 (a usage error)."""
     with pytest.raises(SystemExit) as info:
         reproduce.main(argv)
-    assert info.value.code == 2
     err = capsys.readouterr().err
-    assert err.startswith("usage: reproduce.py") and "Traceback" not in err
+    assert info.value.code == 2 and err.startswith("usage: reproduce.py") and "Traceback" not in err
     return err
 
-
-# ---------------------------------------------------------------------------------------
-# Each option reaches its job, and each job writes where it should
-# ---------------------------------------------------------------------------------------
+# --- Each option reaches its job, and each job writes where it should ----------------------
 @pytest.mark.parametrize("argv, named", [
     (["--seeds", "0"], r"--seeds\b.*\b0\b"), (["--episodes", "0"], r"--episodes\b.*\b0\b"),
     (["--workers", "0"], r"--workers\b.*\b0\b"), (["--final-window", "0"], r"--final-window\b.*\b0\b"),
-    (["--episodes", "20", "--final-window", "21"], r"final_window\b.*\b21\b"),
+    (["--episodes", "20", "--final-window", "21"], r"final.window\b.*\b21\b"),
     (["--seeds", "x"], r"--seeds\b.*'x'"), (["--settings", "pendulum"], r"--settings\b.*'pendulum'"),
     (["--methods", "gail"], r"--methods\b.*'gail'"), (["--choices", "beta=3"], r"--choices\b.*'beta=3'"),
     (["--quick", "--sensitivity"], r"--sensitivity\b.*--quick\b"),
     (["--sensitivity", "--animations"], r"--animations\b.*--sensitivity\b"),
     (["--settings"], r"--settings\b"), (["--quick", "1"], r"unrecognized arguments: 1"),
-    # no abbreviated options
-    (["--seed", "3"], r"unrecognized arguments: --seed 3"), (["--quic"], r"unrecognized arguments: --quic"),
-    (["--setting", "pendulum-length"], r"unrecognized arguments: --setting pendulum-length"),
+    (["--regenerate-experts", "--results-dir", "/dev/null/r"], r"--results-dir /dev/null/r\b"),
+    (["--seed", "3"], r"unrecognized arguments: --seed 3"),  # no abbreviated options
+    (["--quic"], r"unrecognized arguments: --quic"), (["--setting", "x"], r"arguments: --setting x"),
 ])
 def test_a_bad_option_is_a_usage_error_naming_the_option_and_the_value(argv, named, capsys,
                                                                        no_experts, tmp_path):
-    methods = [] if "--methods" in argv else ["--methods", "random"]
-    assert re.search(named, usage_error(argv + methods + ["--results-dir", str(tmp_path)], capsys))
-
+    argv = argv + ([] if "--methods" in argv else ["--methods", "random"]) + (
+        [] if "--results-dir" in argv else ["--results-dir", str(tmp_path)])
+    assert re.search(named, usage_error(argv, capsys))
 
 @pytest.fixture
-def jobs(monkeypatch, tmp_path):
-    """Every job and the expert loading recorded as (name, args, kwargs), none of them run;
-    the default folders moved into tmp_path."""
+def jobs(monkeypatch):
+    """Every job and the expert loading recorded as (name, args, kwargs), none of them run."""
     calls = []
-
-    def record(module, name, answer):
-        monkeypatch.setattr(module, name, lambda *a, **k: calls.append((name, a, k)) or answer)
-    record(figure3, "run_experiment", {"of": "run_experiment"})
-    for name in ("run_sensitivity", "run_targets", "make_animations"):
-        record(studies, name, {"of": name})
-    record(experts, "ensure_experts", "EXPERT SETS")
+    for module, name in [(figure3, "run_experiment"), (studies, "run_sensitivity"),
+                         (studies, "run_targets"), (studies, "make_animations"),
+                         (experts, "ensure_experts")]:
+        monkeypatch.setattr(module, name, lambda *a, name=name, **k: calls.append((name, a, k))
+                            or ("EXPERT SETS" if name == "ensure_experts" else {"of": name}))
     for module, name in [(stats, "format_verdict"), (stats, "format_sensitivity"),
                          (studies, "format_targets"), (stats, "format_experts")]:
         monkeypatch.setattr(module, name, lambda result, name=name: f"{name} of {result}")
-    monkeypatch.setattr(figure3, "RESULTS_DIR", tmp_path / "results")
-    monkeypatch.setattr(figure3, "FIGURES_DIR", tmp_path / "figures")
     return calls
-
 
 EVERY = list(experts.SETTINGS)
 SMALL = ["--seeds", "2", "--episodes", "20", "--final-window", "5", "--settings", "pendulum-mass",
@@ -105,7 +83,7 @@ JOBS = [  # argv, the job and its positional arguments, its config's (episodes, 
      (EVERY, ["random", "constant"], 1), (7, 7, 7), None),  # controls alone read no experts
     (["--regenerate-experts", "--methods", "random"], "run_experiment",
      (EVERY, ["random"], 10), (300, 30, 10), (EVERY, True)),
-    (["--quick", "--methods", "random"], "run_experiment", (EVERY, ["random"], 3), (100, 30, 10), None),
+    (["--quick"], "run_experiment", (EVERY, list(runs.RUN_KINDS), 3), (100, 30, 10), (EVERY, False)),
     (["--sensitivity"], "run_sensitivity", (EVERY, list(studies.SENSITIVITY), studies.SENSITIVITY_SEEDS),
      (300, 30, 10), (EVERY, False)),
     (["--sensitivity", "--choices", "K=5", *SMALL], "run_sensitivity", (["pendulum-mass"], ["K=5"], 2),
@@ -117,8 +95,7 @@ JOBS = [  # argv, the job and its positional arguments, its config's (episodes, 
      None, None, None, (["cartpole-mass"], True)),
 ]
 TABLES = {"run_experiment": "format_verdict", "run_sensitivity": "format_sensitivity",
-          "run_targets": "format_targets", "make_animations": None, None: "format_experts"}
-
+          "run_targets": "format_targets", None: "format_experts"}
 
 @pytest.mark.parametrize("argv, job, args, windows, loaded", JOBS)
 def test_each_job_receives_what_its_options_say(argv, job, args, windows, loaded, jobs, tmp_path,
@@ -130,64 +107,50 @@ def test_each_job_receives_what_its_options_say(argv, job, args, windows, loaded
     if loaded:
         assert jobs[0][1:] == ((loaded[0],), {"regenerate": loaded[1], "workers": workers})
     printed = capsys.readouterr().out
-    if TABLES[job]:  # the table of what the job returned
+    if job in TABLES:  # the table of what the job returned
         assert f"{TABLES[job]} of {'EXPERT SETS' if job is None else {'of': job}}" in printed
     if job is None:
         return
     name, got, kwargs = jobs[-1]
     assert kwargs["config"] == dataclasses.replace(runs.ExperimentConfig(), **dict(zip(
         ("episodes", "final_window", "moving_window"), windows)))
-    assert kwargs["expert_sets"] == ("EXPERT SETS" if loaded else None)
+    assert kwargs["expert_sets"] == ("EXPERT SETS" if loaded else None) and str(figs) in printed
     if job == "make_animations":
         assert got == (figs, *args)
     else:
         assert got == args and (kwargs["results_dir"], kwargs["figures_dir"], kwargs["workers"]) == (
             out, figs, workers)
-    assert str(figs) in printed
-
 
 def test_only_the_full_default_jobs_write_the_committed_figures():
-    results, figs = figure3.RESULTS_DIR, figure3.FIGURES_DIR
-    everything = (list(experts.SETTINGS), list(runs.RUN_KINDS))
-    assert reproduce.paths("figure3", 10, 300, *everything) == (results / "full", figs)
-    assert reproduce.paths("targets", 10, 300, *everything) == (results / "full", figs)
-    assert reproduce.paths("quick", 3, 100, *everything) == (results / "quick",) * 2
-    cells = (list(experts.SETTINGS), list(studies.SENSITIVITY))
-    assert reproduce.paths("sensitivity", 6, 300, *cells) == (results / "full", figs)
-    assert reproduce.paths("sensitivity", 2, 300, *cells)[1] != figs
-    assert reproduce.paths("animations", 1, 300, list(studies.ANIMATED), ["scotil"])[1] == figs
-    small = reproduce.paths("figure3", 1, 30, ["pendulum-length"], ["random"])
+    results, figs, paths = figure3.RESULTS_DIR, figure3.FIGURES_DIR, reproduce.paths
+    everything, cells = (EVERY, list(runs.RUN_KINDS)), (EVERY, list(studies.SENSITIVITY))
+    assert paths("figure3", 10, 300, *everything) == paths("targets", 10, 300, *everything) == (
+        results / "full", figs) == paths("sensitivity", 6, 300, *cells)
+    assert paths("quick", 3, 100, *everything) == (results / "quick",) * 2
+    assert paths("animations", 1, 300, list(studies.ANIMATED), ["scotil"])[1] == figs
+    assert paths("sensitivity", 2, 300, *cells)[1] != figs != paths("figure3", 9, 300, *everything)[1]
+    small = paths("figure3", 1, 30, ["pendulum-length"], ["random"])
     assert small[0] == small[1] and small[0].parent == results and small[0].name.startswith("custom-")
-    assert small == reproduce.paths("figure3", 1, 30, ["pendulum-length"], ["random"])  # resumable
-    assert small != reproduce.paths("figure3", 2, 30, ["pendulum-length"], ["random"])
-    assert small == reproduce.paths("targets", 1, 30, ["pendulum-length"], ["random"])  # Figure 3's runs
-    assert reproduce.paths("figure3", 9, 300, *everything)[1] != figs
-    assert reproduce.paths("figure3", 1, 30, ["pendulum-length"], ["random"], figures_dir="f")[1] == Path("f")
-    assert reproduce.paths("figure3", 10, 300, *everything, results_dir="r") == (Path("r"), figs)
-
+    assert small == paths("figure3", 1, 30, ["pendulum-length"], ["random"])  # resumable
+    assert small == paths("targets", 1, 30, ["pendulum-length"], ["random"])  # Figure 3's runs
+    assert small != paths("figure3", 2, 30, ["pendulum-length"], ["random"])
+    assert paths("figure3", 1, 30, ["pendulum-length"], ["random"], figures_dir="f")[1] == Path("f")
+    assert paths("figure3", 10, 300, *everything, results_dir="r") == (Path("r"), figs)
 
 def test_a_small_run_writes_its_own_folder_and_leaves_the_committed_figures_alone(
-        tmp_path, monkeypatch, capsys, plots):
+        tmp_path, monkeypatch, capsys):
+    plots = []
+    monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: plots.append(folder))
     monkeypatch.setattr(figure3, "RESULTS_DIR", tmp_path / "results")
     monkeypatch.setattr(figure3, "FIGURES_DIR", tmp_path / "figures")
     assert reproduce.main(TINY_JOB) == 0
-    assert not (tmp_path / "figures").exists()
     (custom,) = (tmp_path / "results").iterdir()
-    assert plots == [custom] and str(custom / "summary.json") in capsys.readouterr().out
+    assert not (tmp_path / "figures").exists() and plots == [custom]
+    assert str(custom / "summary.json") in capsys.readouterr().out
     config = json.loads((custom / "summary.json").read_text())["config"]
     assert (config["episodes"], config["final_window"], config["moving_window"]) == (3, 3, 3)
 
-
-# ---------------------------------------------------------------------------------------
-# Every check before any work
-# ---------------------------------------------------------------------------------------
-def test_a_results_dir_that_is_a_file_fails_before_any_expert_is_trained(tmp_path, capsys, no_experts):
-    (tmp_path / "file").write_text("")
-    err = usage_error(["--regenerate-experts", "--settings", "pendulum-length",
-                       "--results-dir", str(tmp_path / "file")], capsys)
-    assert "--results-dir" in err and str(tmp_path / "file") in err
-
-
+# --- Every check before any work -------------------------------------------------------------
 def test_a_busy_results_dir_is_refused_naming_its_holder_before_experts_are_trained(
         tmp_path, capsys, no_experts):
     fd = os.open(tmp_path / ".sweep.lock", os.O_RDWR | os.O_CREAT)
@@ -201,32 +164,20 @@ def test_a_busy_results_dir_is_refused_naming_its_holder_before_experts_are_trai
     err = capsys.readouterr().err
     assert code == 1 and "process 4242" in err and str(tmp_path) in err
 
-
-@pytest.mark.parametrize("damage", ["truncated", "empty", "nan"])
 def test_a_damaged_demonstration_file_is_a_usage_error_naming_it_and_the_remedy(
-        tmp_path, monkeypatch, capsys, damage):
+        tmp_path, monkeypatch, capsys):  # which damages are caught: test_experts.py
     shutil.copytree(REPO / "data", tmp_path / "data")
     monkeypatch.setattr(experts, "expert_file",
                         lambda setting, data_dir=None: tmp_path / "data" / f"experts_{setting}.npz")
     monkeypatch.setattr(experts, "train_expert", lambda *a, **k: pytest.fail("expert trained"))
     path = tmp_path / "data" / "experts_pendulum-length.npz"
-    if damage == "nan":
-        with np.load(path) as f:
-            arrays = {k: np.array(f[k]) for k in f.files}
-        arrays["states_3"][5, 1] = np.nan
-        np.savez(path, **arrays)
-    else:
-        path.write_bytes(path.read_bytes()[:300] if damage == "truncated" else b"")
+    path.write_bytes(path.read_bytes()[:300])
     err = usage_error(["--settings", "pendulum-length", "--methods", "scotil", "--seeds", "1",
                        "--episodes", "3", "--results-dir", str(tmp_path / "r")], capsys)
     assert str(path) in err and "--regenerate-experts" in err
-    assert damage != "nan" or "not finite" in err
     assert not list((tmp_path / "r").glob("*.npz"))
 
-
-# ---------------------------------------------------------------------------------------
-# Real processes: a copy of the repository, so that edits elsewhere change nothing here
-# ---------------------------------------------------------------------------------------
+# --- Real processes: a copy of the repository, so that edits elsewhere change nothing here -
 def copy_repository(folder):
     """The script, the root modules, experiment/ and data/ of this repository in `folder`."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -236,19 +187,15 @@ def copy_repository(folder):
         shutil.copytree(REPO / sub, folder / sub, ignore=shutil.ignore_patterns("__pycache__"))
     return folder
 
-
 @pytest.fixture(scope="module")
 def copy(tmp_path_factory):
     return copy_repository(tmp_path_factory.mktemp("repo"))
 
-
 def command(copy, results, *options):
     return [sys.executable, "-u", str(copy / "reproduce.py"), *options, "--results-dir", str(results)]
 
-
 def env_of(copy):
     return {**os.environ, "PYTHONPATH": str(copy), "MPLBACKEND": "Agg"}
-
 
 def test_the_script_is_imported_by_no_module_and_loads_each_project_module_once():
     done = subprocess.run([sys.executable, "-X", "importtime", str(REPO / "reproduce.py"), "--help"],
@@ -261,36 +208,30 @@ def test_the_script_is_imported_by_no_module_and_loads_each_project_module_once(
     assert "reproduce" not in project  # the script runs as __main__ only
     assert {"runs", "figure3", "smmotil"} <= set(project) and len(project) == len(set(project)), project
 
-
 @pytest.mark.slow
 def test_a_rerun_redoes_only_the_runs_whose_code_changed_and_names_the_file(tmp_path):
-    repo = copy_repository(tmp_path / "copy")
-    results = tmp_path / "results"
+    repo, results = copy_repository(tmp_path / "copy"), tmp_path / "results"
 
-    def sweep_once():
+    def sweep_once(*edits):
+        for name, change in edits:
+            (repo / name).write_text(change((repo / name).read_text()))
         done = subprocess.run(command(repo, results, "--settings", "pendulum-length", "--methods",
                                       "scotil", "random", "--seeds", "1", "--episodes", "2",
                                       "--workers", "1"),
                               cwd=repo, env=env_of(repo), capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, done.stderr
-        return done.stdout, json.loads((results / "summary.json").read_text())[
-            "settings"]["pendulum-length"]["methods"]
-
-    def edit(name, change):
-        path = repo / name
-        path.write_text(change(path.read_text()))
+        summary = json.loads((results / "summary.json").read_text())
+        return done.stdout, summary["settings"]["pendulum-length"]["methods"]
 
     out, first = sweep_once()
     assert "2 runs: 0 already saved, 2 to compute" in out
-    for name in ("smmotil.py", "experiment/runs.py", "envs.py", "dqn_numpy.py"):  # no code changed
-        edit(name, lambda text: text.replace('"""', '"""An edited docstring. ', 1) + "\n# a comment\n")
-    out, same = sweep_once()
-    assert "2 runs: 2 already saved, 0 to compute" in out and "recomputing" not in out
-    assert same == first
-    edit("smmotil.py", lambda text: text + (  # the student's edit: every reward doubled
+    out, same = sweep_once(*[(name, lambda text: text.replace('"""', '"""An edited docstring. ', 1)
+                              + "\n# a comment\n")  # no code changed
+                             for name in ("smmotil.py", "experiment/runs.py", "envs.py", "dqn_numpy.py")])
+    assert "2 runs: 2 already saved, 0 to compute" in out and "recomputing" not in out and same == first
+    out, edited = sweep_once(("smmotil.py", lambda text: text + (  # the edit: every reward doubled
         "\n_cost_to_reward = cost_to_reward\n\n\ndef cost_to_reward(*args, **kwargs):\n"
-        "    return 2 * _cost_to_reward(*args, **kwargs)\n"))
-    out, edited = sweep_once()
+        "    return 2 * _cost_to_reward(*args, **kwargs)\n")))
     header = out.index("2 runs: 1 already saved, 1 to compute")
     assert out.index("recomputing pendulum-length__scotil__seed000: smmotil.py changed") > header
     assert out.count("recomputing") == 1  # the control never calls smmotil.py
@@ -298,45 +239,39 @@ def test_a_rerun_redoes_only_the_runs_whose_code_changed_and_names_the_file(tmp_
     assert edited["scotil"]["mean_imitation_reward_per_step"] == pytest.approx(
         2 * first["scotil"]["mean_imitation_reward_per_step"], rel=1e-9)  # no learning in 2 episodes
     assert len(list(results.glob("pendulum-length__scotil__seed000__*.npz"))) == 2
-    edit("reproduce.py", lambda text: text.replace('print(f"done in ', 'print(f"finished in '))
-    out, again = sweep_once()  # the script runs no run: its code is in no run's key
-    assert "finished in" in out and "2 runs: 2 already saved, 0 to compute" in out
+    out, again = sweep_once(("reproduce.py", lambda text: text.replace('print(f"done in ',
+                                                                       'print(f"finished in ')))
+    assert "finished in" in out and "2 runs: 2 already saved, 0 to compute" in out  # in no run's key
     assert again == edited
-
 
 def group_members(pgid):
     """PIDs of live (non-zombie) processes in process group `pgid` (Linux /proc)."""
     members = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            fields = Path(f"/proc/{pid}/stat").read_bytes().rsplit(b")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != b"Z" and int(fields[2]) == pgid:
-            members.append(int(pid))
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):  # a process that ended meanwhile
+            state, _, group = stat.read_bytes().rsplit(b")", 1)[1].split()[:3]
+            members += [int(stat.parent.name)] * (state != b"Z" and int(group) == pgid)
     return members
 
-
-def wait_group_empty(pgid, seconds):
+def wait_until(condition, seconds, what):
     deadline = time.monotonic() + seconds
-    while group_members(pgid):
-        if time.monotonic() > deadline:
-            os.killpg(pgid, signal.SIGKILL)
-            return False
-        time.sleep(0.05)
-    return True
-
+    while not condition():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.005)
 
 def start(cmd, env, until):
-    """Start `cmd` in its own session and read stdout until a line containing `until`."""
+    """Start `cmd` in its own session; return once `until(proc)` holds (within 30 s)."""
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    line = proc.stdout.readline()
-    while until not in line:
-        assert line, proc.stderr.read()
-        line = proc.stdout.readline()
+    wait_until(lambda: proc.poll() is None and until(proc), 30, "it did not start")
     return proc
 
+def printed(text):
+    """An `until` for `start`: stdout has a line containing `text`."""
+    return lambda proc: text in (proc.stdout.readline() or pytest.fail(proc.stderr.read()))
+
+def importing(proc):  # reproduce.py is importing its modules once numpy is mapped
+    return "_multiarray_umath" in Path(f"/proc/{proc.pid}/maps").read_text()
 
 def stopped(proc, seconds=20):
     """(return code, stderr) of a signalled process, killed if it outlives `seconds`."""
@@ -348,18 +283,14 @@ def stopped(proc, seconds=20):
             proc.communicate()
     return proc.returncode, err
 
-
 def assert_one_line(code, err, signum):
-    assert "Traceback" not in err, err
-    assert code == 128 + signum, (code, err)
+    assert "Traceback" not in err and code == 128 + signum, (code, err)
     assert err.count("\n") == 1 and err.startswith(f"interrupted ({signal.Signals(signum).name})"), err
-
 
 LINUX = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
                            reason="the signal tests read processes from Linux's /proc")
 CLOSING_JOB = ["--settings", "pendulum-length", "--methods", "random", "--seeds",
                "2", "--episodes", "30", "--workers", "2"]
-
 
 @pytest.fixture(scope="module")
 def saved_sweep(copy, tmp_path_factory):
@@ -370,48 +301,25 @@ def saved_sweep(copy, tmp_path_factory):
     assert done.returncode == 0, done.stderr
     return results
 
-
 @LINUX
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", [0.0, 0.15, 0.3])
+@pytest.mark.parametrize("phase, delay", [("import", 0.0), ("closing", 0.0), ("closing", 0.15),
+                                          ("closing", 0.3)])
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_in_the_closing_phase_exits_with_one_line(copy, saved_sweep, signum, delay):
-    proc = start(command(copy, saved_sweep, *CLOSING_JOB), env_of(copy), "already saved, 0 to compute")
-    time.sleep(delay)  # the summary, summary.json, matplotlib's import, the figures
+def test_a_signal_while_the_command_imports_or_closes_exits_with_one_line(
+        copy, saved_sweep, tmp_path, phase, delay, signum):
+    if phase == "import":
+        proc = start(command(copy, tmp_path, *TINY_JOB), env_of(copy), importing)
+    else:  # then the summary, summary.json, matplotlib's import, the figures
+        proc = start(command(copy, saved_sweep, *CLOSING_JOB), env_of(copy),
+                     printed("already saved, 0 to compute"))
+    time.sleep(delay)
     proc.send_signal(signum)
     code, err = stopped(proc)
     assert_one_line(code, err, signum)
-    assert "nothing was half-written" in err
-    assert not list(saved_sweep.glob("*.tmp"))
-    json.loads((saved_sweep / "summary.json").read_text())  # whole, old or new
-
-
-@LINUX
-@pytest.mark.slow
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_while_the_command_imports_exits_with_one_line(copy, tmp_path, signum):
-    proc = subprocess.Popen(command(copy, tmp_path, *TINY_JOB), env=env_of(copy),
-                            start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 20
-    while "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text():  # importing
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.002)
-    proc.send_signal(signum)
-    assert_one_line(*stopped(proc), signum)
-
-
-def start_sweep(copy, results):
-    """A real CLI sweep (2 workers, runs of ~10 s each) in its own session, once it computes."""
-    proc = start(command(copy, results, "--settings", "pendulum-length", "--methods", "scotil",
-                         "smmotil", "--seeds", "2", "--episodes", "300", "--workers", "2"),
-                 env_of(copy), "to compute")
-    deadline = time.monotonic() + 20
-    while len(group_members(proc.pid)) < 3:  # the parent and its two workers
-        assert time.monotonic() < deadline, "the workers did not start"
-        time.sleep(0.05)
-    return proc
-
+    if phase == "closing":
+        assert "nothing was half-written" in err and not list(saved_sweep.glob("*.tmp"))
+        json.loads((saved_sweep / "summary.json").read_text())  # whole, old or new
 
 @LINUX
 @pytest.mark.slow
@@ -421,10 +329,14 @@ def start_sweep(copy, results):
     (signal.SIGTERM, False, False),  # kill PID: the parent only
     (signal.SIGTERM, True, False),   # kill -- -PGID: the whole group
     (signal.SIGTERM, True, True),
+    (signal.SIGKILL, False, False),  # kill -9 PID: no handler runs; the workers see it
 ])
 def test_a_signal_mid_run_stops_the_sweep_with_one_line_and_no_worker_left(
         copy, tmp_path, signum, to_group, twice):
-    proc = start_sweep(copy, tmp_path)
+    proc = start(command(copy, tmp_path, "--settings", "pendulum-length", "--methods", "scotil",
+                         "smmotil", "--seeds", "2", "--episodes", "300", "--workers", "2"),
+                 env_of(copy), printed("to compute"))  # runs of ~10 s each
+    wait_until(lambda: len(group_members(proc.pid)) >= 3, 20, "the parent and 2 workers")
     begin = time.monotonic()
     send = (lambda: os.killpg(proc.pid, signum)) if to_group else (lambda: proc.send_signal(signum))
     send()
@@ -433,22 +345,17 @@ def test_a_signal_mid_run_stops_the_sweep_with_one_line_and_no_worker_left(
         send()
     code, err = stopped(proc, 15)
     assert time.monotonic() - begin < 15
-    assert "Traceback" not in err, err
+    try:
+        wait_until(lambda: not group_members(proc.pid), 5, "a worker outlived the stopped sweep")
+    finally:
+        if group_members(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+    if signum == signal.SIGKILL:
+        return
+    assert "Traceback" not in err and not list(tmp_path.glob("*.tmp")), err
     if twice:  # the second signal ends it at once: 128 + signum, or by the signal itself
         # when it lands in the interpreter's exit (a shell shows 128 + signum for both)
-        assert code in (128 + signum, -signum), (code, err)
-        assert err.count("\n") <= 1
+        assert code in (128 + signum, -signum) and err.count("\n") <= 1, (code, err)
     else:
         assert_one_line(code, err, signum)
         assert f"0 of 4 runs are saved in {tmp_path}; run the same command again to resume" in err
-    assert wait_group_empty(proc.pid, 5), "a worker outlived the stopped sweep"
-    assert not list(tmp_path.glob("*.tmp"))
-
-
-@LINUX
-@pytest.mark.slow
-def test_workers_end_within_seconds_when_the_parent_is_killed(copy, tmp_path):
-    proc = start_sweep(copy, tmp_path)
-    proc.kill()  # SIGKILL: no handler runs in the parent
-    proc.wait(timeout=5)
-    assert wait_group_empty(proc.pid, 5), "a worker outlived its killed parent by > 5 s"

@@ -1,6 +1,5 @@
-"""Tests of experiment/runs.py and experiment/figure3.py: what each run reads (its spec and
-cache key) and computes, one run, the sweep of Figure 3 (saved, summarised, resumed,
-recomputed, its crashes), the checks before any work, and the Dask path."""
+"""Tests of experiment/runs.py and figure3.py: what each run reads (its key) and computes, one
+run, the sweep of Figure 3 (saved, summarised, reused, recomputed, crashed), the checks."""
 
 import concurrent.futures
 import dataclasses
@@ -21,7 +20,6 @@ from experiment import experts, figure3, figures, runs, sweep
 TINY = runs.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
 SETS = {s: experts.random_expert_set(s, steps=60) for s in ("pendulum-length", "cartpole-length")}
 
-
 class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
     """Any Executor works; this one also records which runs it is asked to compute."""
 
@@ -34,10 +32,8 @@ class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
         self.submitted.append((spec["group"], spec["method"], spec["seed"]))
         return super().submit(fn, *args, **kwargs)
 
-
 def quiet(line):
     pass
-
 
 @pytest.fixture(autouse=True)
 def plots(monkeypatch):
@@ -45,7 +41,6 @@ def plots(monkeypatch):
     calls = []
     monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: calls.append(folder))
     return calls
-
 
 def sweep_of(folder, executor="threads", methods=("scotil", "smmotil", "random"), config=TINY,
              seeds=2, progress=quiet, expert_sets=SETS):
@@ -57,30 +52,27 @@ def sweep_of(folder, executor="threads", methods=("scotil", "smmotil", "random")
                                   results_dir=folder, config=config, expert_sets=expert_sets,
                                   progress=progress)
 
-
 def raises_naming(error, name, shown):
     """pytest.raises(error) whose message names the argument `name` and the value `shown`."""
     return pytest.raises(error, match=rf"\b{re.escape(name)}\b.*{re.escape(shown)}")
 
-
-# ---------------------------------------------------------------------------------------
-# The sweep: every run saved, the summary written, runs reused or recomputed
-# ---------------------------------------------------------------------------------------
+# --- The sweep: every run saved, the summary written, runs reused or recomputed ---------
 def test_a_tiny_experiment_saves_every_run_and_summarises_smmotil_minus_scotil(tmp_path, plots):
     learning = dataclasses.replace(TINY, dqn=dq.DQNConfig(learning_starts=20, batch_size=8))
     with CountingExecutor() as ex:  # learning from the first episode: the two methods differ
-        summary = sweep_of(tmp_path, ex, config=learning)
+        summary = figure3.run_experiment(["pendulum-length"], ["scotil", "smmotil", "random"], 2,
+                                         executor=ex, results_dir=tmp_path, figures_dir=tmp_path / "f",
+                                         config=learning, expert_sets=SETS, progress=quiet)
     expected = sorted([("pendulum-length", m, s) for m in runs.METHODS for s in (0, 1)]
                       + [("Pendulum", "random", s) for s in (0, 1)])
     assert sorted(ex.submitted) == expected
     assert sorted(p.name.rsplit("__", 1)[0] for p in tmp_path.glob("*.npz")) == sorted(
         f"{g}__{m}__seed{s:03d}" for g, m, s in expected)
     on_disk = json.loads((tmp_path / "summary.json").read_text())
-    assert on_disk == json.loads(json.dumps(summary))
+    assert on_disk == json.loads(json.dumps(summary)) == json.loads((tmp_path / "f/summary.json").read_text())
     assert on_disk["code"] == sweep.code_digests(runs.code_files("smmotil"))
     assert on_disk["computed_runs"] == 6 and on_disk["failures"] == []
-    assert on_disk["config"] == sweep.canonical(dataclasses.asdict(learning))
-    assert plots == [tmp_path] and not list(tmp_path.glob("*.tmp"))
+    assert plots == [tmp_path / "f"] and not list(tmp_path.glob("*.tmp"))
     entry = summary["settings"]["pendulum-length"]
     assert entry["env"] == "Pendulum" and entry["methods"].keys() == {"scotil", "smmotil", "random"}
     saved = {m: [np.load(p)["return"] for p in sorted(tmp_path.glob(f"pendulum-length__{m}__*"))]
@@ -92,28 +84,23 @@ def test_a_tiny_experiment_saves_every_run_and_summarises_smmotil_minus_scotil(t
         assert means["smmotil"] != means["scotil"]  # so that the sign is seen
         assert test["difference"] == pytest.approx(means["smmotil"] - means["scotil"], rel=1e-12)
 
-
-def test_an_imitation_run_saves_its_final_agents_greedy_episodes_from_the_fixed_starts():
-    demos = SETS["pendulum-length"]
-    spec = runs.run_spec("pendulum-length", "smmotil", 0, TINY, demos)
-    saved = runs.run_task(spec, demos.states)
-    _, agent = runs.run(spec, demos.states)            # the same run again: the same agent
+def test_run_task_saves_the_arrays_make_task_declares_and_the_greedy_episodes_of_the_agent(tmp_path):
+    tasks = {method: runs.make_task(group, method, 0, TINY, SETS.get(group)) for group, method in (
+        ("pendulum-length", "smmotil"), ("Pendulum", "constant"), ("Pendulum", "random"))}
+    with CountingExecutor() as ex:
+        saved, _, _ = sweep.run_tasks(tasks, tmp_path, ex, progress=quiet)
+        assert sweep.run_tasks(tasks, tmp_path, ex, progress=quiet)[2] == 0  # each saved run fits
+    assert all(set(task.arrays) <= set(saved[m]) for m, task in tasks.items())
+    assert saved["random"]["length"].dtype == np.int64 and saved["random"]["return"].shape == (3,)
+    spec = tasks["smmotil"].spec  # the final agent (the same run again), from the fixed starts
+    agent = runs.run(spec, SETS["pendulum-length"].states)[1]
     env = envs.make(spec["env"], **spec["params"])
     episodes = [dq.rollout(env, agent.greedy_action, s)[0] for s in runs.GREEDY_SEEDS]
-    assert saved["greedy_lengths"].tolist() == [len(e) for e in episodes] == [200] * 3
-    assert np.array_equal(saved["greedy_states"], np.concatenate(episodes))
-    assert saved["return"].dtype == np.float64 and saved["length"].dtype == np.int64
-
-
-def test_the_figures_and_summary_go_to_figures_dir_too(tmp_path, plots):
-    figure3.run_experiment(["pendulum-length"], ["random"], 1, results_dir=tmp_path / "r",
-                           figures_dir=tmp_path / "f", config=TINY, progress=quiet)
-    assert plots == [tmp_path / "f"]
-    assert (tmp_path / "r" / "summary.json").read_text() == (tmp_path / "f" / "summary.json").read_text()
-
+    assert saved["smmotil"]["greedy_lengths"].tolist() == [len(e) for e in episodes] == [200] * 3
+    assert np.array_equal(saved["smmotil"]["greedy_states"], np.concatenate(episodes))
 
 def rewrite(change):
-    """A damage that rewrites a saved run with `change` applied to its arrays."""
+    """A damage: `change` applied to a saved run's arrays (the other damages: test_sweep.py)."""
     def damage(path):
         with np.load(path) as f:
             arrays = {k: np.array(f[k]) for k in f.files}
@@ -121,14 +108,11 @@ def rewrite(change):
         np.savez(path, **arrays)
     return damage
 
-
 @pytest.mark.parametrize("damage, reason", [
     (Path.unlink, None),  # missing: recomputed, with no reason to give
     (lambda path: path.write_bytes(b"not an npz"), "unreadable"),
     (rewrite(lambda h: h.pop("imitation_return")), "array 'imitation_return' is missing"),
     (rewrite(lambda h: h.update(length=h["length"][:-1])), "array 'length' has dtype int64 and shape (2,)"),
-    (rewrite(lambda h: h.update(**{"return": h["return"].astype(np.float32)})), "array 'return' has dtype float32"),
-    (rewrite(lambda h: h["return"].__setitem__(0, np.nan)), "array 'return' is not finite"),
     (rewrite(lambda h: h.update(greedy_lengths=h["greedy_lengths"][:2])), "array 'greedy_lengths' has dtype"),
 ])
 def test_a_rerun_reuses_the_saved_runs_and_recomputes_a_missing_or_damaged_one_saying_why(
@@ -148,7 +132,6 @@ def test_a_rerun_reuses_the_saved_runs_and_recomputes_a_missing_or_damaged_one_s
     assert resumed["settings"] == first["settings"]
     with np.load(path) as f:
         assert f["return"].dtype == np.float64 and np.all(np.isfinite(f["return"]))
-
 
 @pytest.mark.parametrize("config, other_demos, recomputed", [
     ({"episodes": 4}, False, {("pendulum-length", "scotil", 0), ("Pendulum", "random", 0)}),
@@ -170,18 +153,15 @@ def test_a_rerun_recomputes_exactly_the_runs_whose_inputs_changed_and_keeps_the_
         sweep_of(tmp_path, ex, methods=("scotil", "random"), seeds=1)
     assert ex.submitted == []
 
-
 def test_serial_and_pooled_sweeps_give_the_same_summary(tmp_path):
     pooled = sweep_of(tmp_path / "pooled", None)  # the default process pool
     assert pooled["settings"] == sweep_of(tmp_path / "threads")["settings"]
-
 
 def test_a_crashing_run_is_reported_and_does_not_lose_the_others(tmp_path, monkeypatch):
     def crash(spec, demonstrations=None):
         if spec["seed"] == 1:
             raise ArithmeticError("boom")
         return real(spec, demonstrations)
-
     real = runs.run_task
     monkeypatch.setattr(runs, "run_task", crash)
     with pytest.raises(RuntimeError, match=r"'Pendulum', 'random', 1"):
@@ -190,7 +170,6 @@ def test_a_crashing_run_is_reported_and_does_not_lose_the_others(tmp_path, monke
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["failures"][0][:3] == ["Pendulum", "random", 1] and "boom" in summary["failures"][0][3]
     assert summary["settings"]["pendulum-length"]["methods"]["random"]["n_seeds"] == 1
-
 
 @pytest.mark.slow
 def test_the_summary_only_fields_change_the_summary_and_no_run(tmp_path):
@@ -203,27 +182,21 @@ def test_the_summary_only_fields_change_the_summary_and_no_run(tmp_path):
         assert ex.submitted == [] and other["settings"] != base["settings"], field
     assert sweep_of(tmp_path, config=config, seeds=3)["settings"] == base["settings"]
 
-
-# ---------------------------------------------------------------------------------------
-# What each run reads: the spec, and so the cache key, follows exactly those fields
-# ---------------------------------------------------------------------------------------
+# --- What each run reads: the spec, and so the cache key, follows exactly those fields --
 PENDULUM_RUNS = {"scotil": "pendulum-length", "smmotil": "pendulum-length",
                  **{c: "Pendulum" for c in runs.CONTROLS}}
 CARTPOLE_RUNS = {"scotil": "cartpole-length", "smmotil": "cartpole-length",
                  **{c: "CartPole" for c in runs.CONTROLS}}
-ALL, OT = set(runs.RUN_KINDS), set(runs.METHODS)
+ALL, OT, RANDOM = set(runs.RUN_KINDS), set(runs.METHODS), {"random"}
 READERS = {  # field: (a value other than the default, the run kinds whose spec reads it)
-    "episodes": (40, ALL), "n_directions": (5, OT), "reward_alpha": (2.0, OT),
-    "reward_beta": (0.2, OT), "reward_transform": ("negative", OT),
-    "smmotil_part": ("tuple", {"smmotil"}), "scotil_atoms": (50, {"scotil"}),
-    "scotil_exact_pool": (True, {"scotil"}),
+    "episodes": (40, ALL), "n_directions": (5, OT), "reward_alpha": (2.0, OT), "reward_beta": (0.2, OT),
+    "reward_transform": ("negative", OT), "smmotil_part": ("tuple", {"smmotil"}),
+    "scotil_atoms": (50, {"scotil"}), "scotil_exact_pool": (True, {"scotil"}),
     "constant_reward": (0.9, {"constant", "true_reward_matched"}),
-    "moving_window": (5, set()), "final_window": (5, set()),
     "pendulum_version": ("v1", "Pendulum"),  # every run on Pendulum, none on CartPole
-    "bootstrap_samples": (100, set()), "confidence": (0.9, set()),
-    "dqn": (dq.DQNConfig(lr=2e-3), ALL - {"random"}),
+    "moving_window": (5, set()), "final_window": (5, set()), "bootstrap_samples": (100, set()),
+    "confidence": (0.9, set()), "dqn": (dq.DQNConfig(lr=2e-3), ALL - RANDOM),
 }
-
 
 def keys(config, kinds):
     """Per run kind: its spec as canonical JSON and the file its result is saved to."""
@@ -235,10 +208,8 @@ def keys(config, kinds):
                        sweep.result_file("r", task))
     return out
 
-
 def test_every_config_field_is_listed_with_the_runs_that_read_it():
     assert set(READERS) == {f.name for f in dataclasses.fields(runs.ExperimentConfig)}
-
 
 @pytest.mark.parametrize("field", list(READERS))
 def test_a_field_changes_the_spec_and_cache_key_of_exactly_the_runs_that_read_it(field):
@@ -252,7 +223,6 @@ def test_a_field_changes_the_spec_and_cache_key_of_exactly_the_runs_that_read_it
         assert {m for m in kinds if before[m][0] != after[m][0]} == expected, env_name
         assert {m for m in kinds if before[m][1] != after[m][1]} == expected, env_name
 
-
 @pytest.mark.parametrize("a, b", [
     (runs.ExperimentConfig(reward_alpha=1), runs.ExperimentConfig(reward_alpha=1.0)),
     (runs.ExperimentConfig(dqn=dq.DQNConfig(lr=0.001)), runs.ExperimentConfig(dqn=dq.DQNConfig(lr=1e-3))),
@@ -264,18 +234,13 @@ def test_a_field_changes_the_spec_and_cache_key_of_exactly_the_runs_that_read_it
 def test_configs_equal_in_what_the_runs_read_have_one_cache_key(a, b):
     assert keys(a, PENDULUM_RUNS) == keys(b, PENDULUM_RUNS)
 
-
 def test_a_run_is_keyed_by_its_seed_group_and_demonstrations():
     demos = SETS["pendulum-length"]
-
-    def key(group, seed, expert_set):
-        return sweep.result_file("r", runs.make_task(group, "scotil", seed, TINY, expert_set))
-    assert key("pendulum-length", 0, demos) != key("pendulum-length", 1, demos)
-    assert key("pendulum-length", 0, demos) != key(
-        "pendulum-mass", 0, dataclasses.replace(demos, setting="pendulum-mass"))
-    assert key("pendulum-length", 0, demos) != key(
-        "pendulum-length", 0, experts.random_expert_set("pendulum-length", 10, 1))
-
+    files = {sweep.result_file("r", runs.make_task(group, "scotil", seed, TINY, d)) for group, seed, d in [
+        ("pendulum-length", 0, demos), ("pendulum-length", 1, demos),
+        ("pendulum-mass", 0, dataclasses.replace(demos, setting="pendulum-mass")),
+        ("pendulum-length", 0, experts.random_expert_set("pendulum-length", 10, 1))]}
+    assert len(files) == 4
 
 @pytest.mark.parametrize("method", runs.RUN_KINDS)
 def test_a_runs_key_carries_the_code_digest_of_each_file_it_executes_and_no_other(method):
@@ -285,50 +250,35 @@ def test_a_runs_key_carries_the_code_digest_of_each_file_it_executes_and_no_othe
         Path(m.__file__).resolve() for m in modules)
     assert task.code == sweep.code_digests(runs.code_files(method))
 
-
-# ---------------------------------------------------------------------------------------
-# Every choice reaches its run: what the run computes changes with it, and only with it
-# ---------------------------------------------------------------------------------------
-NO_LEARNING = dq.DQNConfig(learning_starts=10**6)
-FAST_LEARNING = dq.DQNConfig(learning_starts=20, batch_size=8)
-
-
-def history(config, method, group):
-    """What the run computes: its whole history."""
+# --- Every choice reaches its run: what the run computes changes with it, and only with it
+def history(config, method, group):  # what the run computes
     demos = SETS.get(group) if method in runs.METHODS else None
     return runs.run(runs.run_spec(group, method, 0, config, demos), demos and demos.states)[0]
-
 
 def same(a, b):
     return a.keys() == b.keys() and all(
         np.shape(a[k]) == np.shape(b[k]) and np.array_equal(a[k], b[k], equal_nan=True) for k in a)
 
+CHANGES = {  # field: (a value other than the base's, the run kinds whose output must change)
+    "episodes": (2, ALL), "n_directions": (2, OT), "reward_alpha": (2.0, OT), "reward_beta": (0.2, OT),
+    "reward_transform": ("negative", OT), "smmotil_part": ("tuple", {"smmotil"}),
+    "scotil_atoms": (7, {"scotil"}), "scotil_exact_pool": (True, {"scotil"}),
+    # these two act through learning: their base runs learn from the 20th step on
+    "constant_reward": (0.9, {"constant", "true_reward_matched"}),
+    "dqn": (dq.DQNConfig(learning_starts=20, batch_size=8, lr=0.05), ALL - RANDOM),
+}
 
-CHANGES = [  # (field, value, base dqn and episodes, the run kinds whose output must change)
-    ("episodes", 2, (NO_LEARNING, 1), ALL),
-    ("n_directions", 2, (NO_LEARNING, 1), OT),
-    ("reward_alpha", 2.0, (NO_LEARNING, 1), OT),
-    ("reward_beta", 0.2, (NO_LEARNING, 1), OT),
-    ("reward_transform", "negative", (NO_LEARNING, 1), OT),
-    ("smmotil_part", "tuple", (NO_LEARNING, 1), {"smmotil"}),
-    ("scotil_atoms", 7, (NO_LEARNING, 1), {"scotil"}),
-    ("scotil_exact_pool", True, (NO_LEARNING, 1), {"scotil"}),
-    ("constant_reward", 0.9, (FAST_LEARNING, 2), {"constant", "true_reward_matched"}),
-    ("dqn", dq.DQNConfig(learning_starts=20, batch_size=8, lr=0.05), (FAST_LEARNING, 2),
-     ALL - {"random"}),
-]
-
-
-@pytest.mark.parametrize("field, value, base, kinds", CHANGES)
-def test_a_config_choice_changes_what_its_runs_compute_and_nothing_else(field, value, base, kinds):
-    dqn, episodes = base
-    base = dataclasses.replace(TINY, episodes=episodes, final_window=1, moving_window=1, dqn=dqn)
+@pytest.mark.parametrize("field", list(CHANGES))
+def test_a_config_choice_changes_what_its_runs_compute_and_nothing_else(field):
+    value, kinds = CHANGES[field]
+    learns = field in ("constant_reward", "dqn")
+    base = dataclasses.replace(TINY, episodes=1 + learns, final_window=1, moving_window=1,
+                               dqn=dq.DQNConfig(learning_starts=20 if learns else 10**6, batch_size=8))
     changed = dataclasses.replace(base, **{field: value})
     for method, group in PENDULUM_RUNS.items():
         a, b = history(base, method, group), history(changed, method, group)
         assert same(a, history(base, method, group)), method  # left alone: the same
         assert same(a, b) == (method not in kinds), (field, method)
-
 
 @pytest.mark.parametrize("version", envs.PENDULUM_VERSIONS)
 def test_the_pendulum_version_reaches_the_env_that_every_pendulum_run_steps(version):
@@ -345,17 +295,15 @@ def test_the_pendulum_version_reaches_the_env_that_every_pendulum_run_steps(vers
              for v in envs.PENDULUM_VERSIONS}
     assert not same(runs.run(short["v0"])[0], runs.run(short["v1"])[0])
 
-
-# ---------------------------------------------------------------------------------------
-# One run
-# ---------------------------------------------------------------------------------------
-def test_same_seed_gives_the_same_curve_bit_for_bit():
-    a, b, c = (runs.imitate("smmotil", "cartpole-length", seed, TINY, SETS["cartpole-length"])[0]
-               for seed in (3, 3, 4))
-    assert np.array_equal(a["return"], b["return"])
-    assert np.array_equal(a["imitation_return"], b["imitation_return"])
-    assert not np.array_equal(a["imitation_return"], c["imitation_return"])
-
+# --- One run -------------------------------------------------------------------------------
+@pytest.mark.parametrize("play", [
+    lambda seed: runs.imitate("smmotil", "cartpole-length", seed, TINY, SETS["cartpole-length"])[0],
+    lambda seed: runs.control("random", "Pendulum", seed, TINY),  # uniformly random actions
+])
+def test_a_run_is_the_same_bit_for_bit_from_the_same_seed_and_differs_from_another(play):
+    a, b, c = play(3), play(3), play(4)
+    assert same(a, b) and a["length"].shape == (3,)
+    assert not np.array_equal(a["return"], c["return"])
 
 @pytest.mark.parametrize("method", runs.METHODS)
 def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method):
@@ -369,17 +317,6 @@ def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method)
     # replay holds float32 (DQNConfig.dtype); the history sums the float64 rewards
     assert np.isclose(stored.sum(dtype=np.float64), history["imitation_return"].sum(), rtol=1e-6)
 
-
-def test_run_task_saves_the_arrays_make_task_declares(tmp_path):
-    tasks = {method: runs.make_task(group, method, 0, TINY, SETS.get(group)) for group, method in (
-        ("pendulum-length", "smmotil"), ("Pendulum", "constant"), ("Pendulum", "random"))}
-    with CountingExecutor() as ex:
-        results, _, _ = sweep.run_tasks(tasks, tmp_path, ex, progress=quiet)
-        assert sweep.run_tasks(tasks, tmp_path, ex, progress=quiet)[2] == 0  # each saved run fits
-    assert all(set(task.arrays) <= set(results[m]) for m, task in tasks.items())
-    assert results["random"]["length"].dtype == np.int64 and results["random"]["return"].shape == (3,)
-
-
 def test_matched_true_reward_control_on_cartpole_is_the_constant_control_exactly():
     config = dataclasses.replace(TINY, episodes=4, constant_reward=0.6,
                                  dqn=dq.DQNConfig(learning_starts=40))
@@ -389,61 +326,38 @@ def test_matched_true_reward_control_on_cartpole_is_the_constant_control_exactly
     assert np.array_equal(matched["loss"], constant["loss"], equal_nan=True)
     assert not np.array_equal(matched["loss"], unscaled["loss"], equal_nan=True)
 
-
-def test_the_random_control_plays_uniform_actions_reproducibly():
-    a, b = runs.control("random", "Pendulum", 0, TINY), runs.control("random", "Pendulum", 0, TINY)
-    assert np.array_equal(a["return"], b["return"]) and a["length"].tolist() == [200] * 3
-    assert not np.array_equal(a["return"], runs.control("random", "Pendulum", 1, TINY)["return"])
-
-
-# ---------------------------------------------------------------------------------------
-# Checks before any work: a clear error naming the argument and the value given
-# ---------------------------------------------------------------------------------------
+# --- Checks before any work: a clear error naming the argument and the value given ---------
 CARTPOLE_5 = experts.random_expert_set("cartpole-length", 5)
 PENDULUM_5 = experts.random_expert_set("pendulum-length", 5)
 
-
-@pytest.mark.parametrize("kwargs, error, name, shown", [
-    ({"settings": ["pendulum-size"]}, ValueError, "settings", "'pendulum-size'"),
-    ({"settings": "pendulum-length"}, TypeError, "settings", "'pendulum-length'"),
-    ({"methods": ["gail"]}, ValueError, "methods", "'gail'"),
-    ({"methods": ["random", "random"]}, ValueError, "methods", "['random', 'random']"),
-    ({"seeds": 0}, ValueError, "seeds", "0"), ({"seeds": 2.0}, TypeError, "seeds", "2.0"),
-    ({"seeds": [1, -2]}, ValueError, "seeds", "-2"),
-    ({"seeds": [0, 0, 1]}, ValueError, "seeds", "[0, 0, 1]"),
-    ({"episodes": 2.5}, TypeError, "episodes", "2.5"),
-    ({"episodes": 1}, ValueError, "final_window", "(1)"),
-    ({"config": {"episodes": 3}}, TypeError, "config", "dict"),
-    ({"progress": None}, TypeError, "progress", "None"),
-    ({"executor": "pool"}, TypeError, "executor", "str"),
-    ({"results_dir": None}, TypeError, "results_dir", "NoneType"),
-    ({"figures_dir": 3}, TypeError, "figures_dir", "int"),
-    ({"expert_sets": {"pendulum-length": [np.zeros((3, 3))]}}, TypeError, "expert_sets", "list"),
-    ({"expert_sets": [1]}, TypeError, "expert_sets", "list"),
-    ({"expert_sets": {}}, ValueError, "expert_sets", "'pendulum-length'"),
-    ({"expert_sets": {"pendulum-length": CARTPOLE_5}}, ValueError, "expert_sets", "'cartpole-length'"),
-    ({"expert_sets": {"pendulum-length": dataclasses.replace(CARTPOLE_5, setting="pendulum-length")}},
-     ValueError, "expert_sets", "(5, 4)"),
-    ({"expert_sets": {"pendulum-length": dataclasses.replace(PENDULUM_5, states=PENDULUM_5.states[:4])}},
-     ValueError, "expert_sets", "(5, 3)]"),
+@pytest.mark.parametrize("name, value, error, shown", [
+    ("settings", ["pendulum-size"], ValueError, "'pendulum-size'"),
+    ("settings", "pendulum-length", TypeError, "'pendulum-length'"),
+    ("methods", ["gail"], ValueError, "'gail'"), ("methods", ["random"] * 2, ValueError, "['random', "),
+    ("seeds", 0, ValueError, "0"), ("seeds", 2.0, TypeError, "2.0"), ("seeds", [1, -2], ValueError, "-2"),
+    ("seeds", [0, 0, 1], ValueError, "[0, 0, 1]"), ("episodes", 2.5, TypeError, "2.5"),
+    ("episodes", 1, ValueError, "(1)"),  # below the config's final_window
+    ("config", {"episodes": 3}, TypeError, "dict"), ("progress", None, TypeError, "None"),
+    ("executor", "pool", TypeError, "str"), ("results_dir", None, TypeError, "NoneType"),
+    ("results_dir", "/dev/null/r", ValueError, "/dev/null/r"),  # cannot be written
+    ("figures_dir", 3, TypeError, "int"),
+    ("expert_sets", {"pendulum-length": [np.zeros((3, 3))]}, TypeError, "list"),
+    ("expert_sets", [1], TypeError, "list"), ("expert_sets", {}, ValueError, "'pendulum-length'"),
+    ("expert_sets", {"pendulum-length": CARTPOLE_5}, ValueError, "'cartpole-length'"),
+    ("expert_sets", {"pendulum-length": dataclasses.replace(CARTPOLE_5, setting="pendulum-length")},
+     ValueError, "(5, 4)"),
+    ("expert_sets", {"pendulum-length": dataclasses.replace(PENDULUM_5, states=PENDULUM_5.states[:4])},
+     ValueError, "(5, 3)]"),
 ])
-def test_run_experiment_refuses_bad_arguments_before_any_run(tmp_path, monkeypatch, kwargs, error,
-                                                             name, shown):
+def test_run_experiment_refuses_bad_arguments_before_any_run(tmp_path, monkeypatch, name, value,
+                                                             error, shown):
     monkeypatch.setattr(experts, "ensure_experts", lambda *a, **k: pytest.fail("experts before checks"))
     monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
-    methods = ["scotil"] if "expert_sets" in kwargs else ["random"]
-    args = {"settings": ["pendulum-length"], "methods": methods, "seeds": 1,
-            "results_dir": tmp_path, "config": TINY, "progress": quiet, **kwargs}
+    args = {"settings": ["pendulum-length"], "methods": ["scotil" if name == "expert_sets" else "random"],
+            "seeds": 1, "results_dir": tmp_path, "config": TINY, "progress": quiet, name: value}
     with raises_naming(error, name, shown):
         figure3.run_experiment(**args)
     assert not list(tmp_path.glob("*.npz")) and not (tmp_path / "summary.json").exists()
-
-
-def test_run_experiment_refuses_an_unwritable_results_dir(tmp_path):
-    (tmp_path / "file").write_text("")
-    with raises_naming(ValueError, "results_dir", str(tmp_path / "file" / "sub")):
-        sweep_of(tmp_path / "file" / "sub", methods=["random"])
-
 
 def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, monkeypatch):
     monkeypatch.setattr(experts, "ensure_experts", lambda *a, **k: pytest.fail("experts trained"))
@@ -455,36 +369,21 @@ def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, monk
     finally:
         os.close(fd)
 
-
-@pytest.mark.parametrize("kwargs, error, name, shown", [
-    ({"scotil_exact_pool": "no"}, TypeError, "scotil_exact_pool", "'no'"),
-    ({"scotil_exact_pool": 1}, TypeError, "scotil_exact_pool", "1"),
-    ({"episodes": 5}, ValueError, "final_window", "(5)"),
-    ({"episodes": 8, "final_window": 5}, ValueError, "moving_window", "(8)"),
-    ({"episodes": 0}, ValueError, "episodes", "0"), ({"episodes": True}, TypeError, "episodes", "True"),
-    ({"n_directions": 2.0}, TypeError, "n_directions", "2.0"),
-    ({"n_directions": 0}, ValueError, "n_directions", "0"),
-    ({"scotil_atoms": 0}, ValueError, "scotil_atoms", "0"),
-    ({"moving_window": 0}, ValueError, "moving_window", "0"),
-    ({"final_window": 0}, ValueError, "final_window", "0"),
-    ({"bootstrap_samples": 0}, ValueError, "bootstrap_samples", "0"),
-    ({"reward_beta": -1.0}, ValueError, "reward_beta", "-1.0"),
-    ({"reward_beta": "1"}, TypeError, "reward_beta", "'1'"),
-    ({"reward_alpha": 0.0}, ValueError, "reward_alpha", "0.0"),
-    ({"reward_alpha": float("nan")}, TypeError, "reward_alpha", "nan"),
-    ({"constant_reward": float("inf")}, TypeError, "constant_reward", "inf"),
-    ({"constant_reward": True}, TypeError, "constant_reward", "True"),
-    ({"reward_transform": "log"}, ValueError, "reward_transform", "'log'"),
-    ({"smmotil_part": "all"}, ValueError, "smmotil_part", "'all'"),
-    ({"pendulum_version": "v2"}, ValueError, "pendulum_version", "'v2'"),
-    ({"confidence": 1.0}, ValueError, "confidence", "1.0"),
-    ({"confidence": 0.0}, ValueError, "confidence", "0.0"),
-    ({"dqn": {"lr": 1e-3}}, TypeError, "dqn", "dict"),
+@pytest.mark.parametrize("field, value, error", [
+    ("scotil_exact_pool", "no", TypeError), ("scotil_exact_pool", 1, TypeError),
+    ("episodes", 0, ValueError), ("episodes", True, TypeError), ("n_directions", 2.0, TypeError),
+    ("n_directions", 0, ValueError), ("scotil_atoms", 0, ValueError), ("moving_window", 0, ValueError),
+    ("moving_window", 301, ValueError), ("final_window", 0, ValueError),  # windows <= episodes
+    ("final_window", 301, ValueError), ("bootstrap_samples", 0, ValueError),
+    ("reward_beta", -1.0, ValueError), ("reward_beta", "1", TypeError), ("reward_alpha", 0.0, ValueError),
+    ("reward_alpha", float("nan"), TypeError), ("constant_reward", float("inf"), TypeError),
+    ("constant_reward", True, TypeError), ("reward_transform", "log", ValueError),
+    ("smmotil_part", "all", ValueError), ("pendulum_version", "v2", ValueError),
+    ("confidence", 1.0, ValueError), ("confidence", 0.0, ValueError), ("dqn", {"lr": 1e-3}, TypeError),
 ])
-def test_experiment_config_refuses_bad_fields_naming_them(kwargs, error, name, shown):
-    with raises_naming(error, name, shown):
-        runs.ExperimentConfig(**kwargs)
-
+def test_experiment_config_refuses_a_bad_field_naming_it_and_the_value(field, value, error):
+    with raises_naming(error, field, "dict" if isinstance(value, dict) else repr(value)):
+        runs.ExperimentConfig(**{field: value})
 
 def test_experiment_config_accepts_its_edge_values():
     c = runs.ExperimentConfig(episodes=1, final_window=1, moving_window=1, reward_beta=0.0,
@@ -492,21 +391,19 @@ def test_experiment_config_accepts_its_edge_values():
     assert c.dqn_config(5).seed == 5 and c.dqn_config(5, lr=0.5).lr == 0.5
     assert runs.ExperimentConfig(dqn=dq.DQNConfig(lr=0.5)).dqn_config(1).lr == 0.5
 
-
-@pytest.mark.parametrize("call, error, name, shown", [
-    (lambda: runs.imitate("gail", "pendulum-length", 0, TINY, PENDULUM_5), ValueError, "method", "'gail'"),
-    (lambda: runs.imitate("scotil", "pendulum", 0, TINY, PENDULUM_5), ValueError, "setting", "'pendulum'"),
-    (lambda: runs.imitate("scotil", "pendulum-length", -1, TINY, PENDULUM_5), ValueError, "seed", "-1"),
-    (lambda: runs.imitate("scotil", "pendulum-length", 0, TINY, CARTPOLE_5), ValueError, "expert_sets",
+@pytest.mark.parametrize("fn, args, error, name, shown", [
+    (runs.imitate, ("gail", "pendulum-length", 0, TINY, PENDULUM_5), ValueError, "method", "'gail'"),
+    (runs.imitate, ("scotil", "pendulum", 0, TINY, PENDULUM_5), ValueError, "setting", "'pendulum'"),
+    (runs.imitate, ("scotil", "pendulum-length", -1, TINY, PENDULUM_5), ValueError, "seed", "-1"),
+    (runs.imitate, ("scotil", "pendulum-length", 0, TINY, CARTPOLE_5), ValueError, "expert_sets",
      "'cartpole-length'"),
-    (lambda: runs.control("gail", "Pendulum", 0, TINY), ValueError, "kind", "'gail'"),
-    (lambda: runs.control("random", "Acrobot", 0, TINY), ValueError, "env_name", "'Acrobot'"),
-    (lambda: runs.control("random", "Pendulum", 0.5, TINY), TypeError, "seed", "0.5"),
+    (runs.control, ("gail", "Pendulum", 0, TINY), ValueError, "kind", "'gail'"),
+    (runs.control, ("random", "Acrobot", 0, TINY), ValueError, "env_name", "'Acrobot'"),
+    (runs.control, ("random", "Pendulum", 0.5, TINY), TypeError, "seed", "0.5"),
 ])
-def test_the_run_functions_refuse_bad_arguments_naming_them(call, error, name, shown):
+def test_the_run_functions_refuse_bad_arguments_naming_them(fn, args, error, name, shown):
     with raises_naming(error, name, shown):
-        call()
-
+        fn(*args)
 
 @pytest.mark.slow
 def test_a_dask_cluster_gives_the_local_pools_results_bit_for_bit(tmp_path):
@@ -519,6 +416,4 @@ def test_a_dask_cluster_gives_the_local_pools_results_bit_for_bit(tmp_path):
     assert remote["computed_runs"] == 6 and remote["settings"] == local["settings"]
     for path in sorted((tmp_path / "local").glob("*__seed*.npz")):
         with np.load(path) as a, np.load(tmp_path / "dask" / path.name) as b:
-            for k in a.files:
-                if k != "seconds":
-                    assert np.array_equal(a[k], b[k]), (path.name, k)
+            assert all(np.array_equal(a[k], b[k]) for k in a.files if k != "seconds"), path.name

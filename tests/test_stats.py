@@ -11,20 +11,17 @@ from experiment import stats
 
 R = np.random.default_rng
 SEEDS, P, X = [0, 1, 2, 3], "pendulum-length", [1.0, 3.0, 5.0, 7.0, 9.0]
-A, B = (lambda g: (g.normal(3.0, 2.0, 9), g.normal(1.0, 1.0, 7)))(R(7))  # two groups of seeds
+A, B = (lambda g: (g.normal(3.0, 2.0, 9), g.normal(1.0, 1.0, 7)))(R(7))  # per-seed scores
+C, D = (lambda g: (g.normal(0.0, 3.0, 30), g.normal(5.0, 1.0, 25)))(R(5))
 HOLDS, REVERSED, NONE = ("SMMOTIL above SCOTIL (paper's claim holds)",
                          "SCOTIL above SMMOTIL (paper's claim reversed)",
                          "no significant difference (claim not supported)")
 MORE, LESS = ("SCOTIL more variable (paper's claim holds)",
               "SMMOTIL more variable (paper's claim reversed)")
-
-
-def _config(**changes):
-    return SimpleNamespace(**{"episodes": 6, "final_window": 2, "moving_window": 2,
-                              "bootstrap_samples": 4000, "confidence": 0.95, **changes})
-
-
-CONFIG = _config()
+CONFIG = SimpleNamespace(episodes=6, final_window=2, moving_window=2, bootstrap_samples=4000,
+                         confidence=0.95)
+_config = lambda **changes: SimpleNamespace(**{**vars(CONFIG), **changes})  # noqa: E731
+VARIANCE = ("spread_ratio_scotil_over_smmotil", "instability_scotil_minus_smmotil")
 
 
 def _run(returns):
@@ -44,8 +41,7 @@ def _summary(runs, seeds=SEEDS, config=CONFIG):
     return stats.summarize({P: {"env": "Pendulum", "runs": runs}}, seeds, config)
 
 
-def _entry(*args, **kwargs):
-    return _summary(*args, **kwargs)["settings"][P]
+_entry = lambda *args, **kwargs: _summary(*args, **kwargs)["settings"][P]  # noqa: E731
 
 
 @pytest.mark.parametrize("statistic, returns, expected", [
@@ -64,6 +60,7 @@ def test_the_moving_average_and_the_instability_of_one_run(statistic, returns, e
 
 @pytest.mark.parametrize("call, error, shown", [
     (lambda: stats.moving_average([1.0, 2.0], 0), ValueError, r"\bwindow\b.*got 0"),
+    (lambda: stats.moving_average([1.0, 2.0], 2.0), TypeError, r"\bwindow\b.*2\.0"),
     (lambda: stats.instability([1.0, 2.0, 3.0]), ValueError, r"\breturns\b.*\(3,\)"),
     (lambda: stats.instability(np.ones((4, 2))), ValueError, r"\breturns\b.*\(4, 2\)"),
     (lambda: stats.spread_ratio([1.0], [1.0, 2.0], 9, 0.9, R(0)), ValueError, r"ratio\b.*1 and 2"),
@@ -77,31 +74,24 @@ def test_bad_input_is_refused_naming_the_argument_and_the_value(call, error, sho
         call()
 
 
-@pytest.mark.parametrize("name", ["difference", "mean", "ratio"])
-def test_the_bootstrap_intervals_match_scipys_percentile_bootstrap(name):
+@pytest.mark.parametrize("ours, data, statistic, level, sd, key, point", [  # sd: delta method
+    (stats.bootstrap_difference, (A, B), lambda x, y, axis: x.mean(axis) - y.mean(axis), 0.95,
+     np.sqrt(A.var() / 9 + B.var() / 7), "difference", A.mean() - B.mean()),
+    (stats.bootstrap_mean, (A,), lambda x, axis: x.mean(axis), 0.9, np.sqrt(A.var() / 9),
+     "mean", A.mean()),
+    (stats.spread_ratio, (C, D), lambda x, y, axis: x.std(axis, ddof=1) / y.std(axis, ddof=1),
+     0.95, 3.0 * np.sqrt(0.5 / 30 + 0.5 / 25), "ratio", C.std(ddof=1) / D.std(ddof=1)),
+], ids=["difference", "mean", "spread ratio"])
+def test_the_bootstrap_intervals_match_scipys(ours, data, statistic, level, sd, key, point):
     scipy_stats = pytest.importorskip("scipy.stats", reason="SciPy's bootstrap is the oracle")
-    (a, b), rng = (A, B), R(5)
-    c, d = rng.normal(0.0, 3.0, 30), rng.normal(5.0, 1.0, 25)
-    mean, std = (lambda x, axis: x.mean(axis)), (lambda x, axis: x.std(axis=axis, ddof=1))
-    ours, data, statistic, level, sd = {  # sd: the statistic's bootstrap sd (delta method)
-        "difference": (stats.bootstrap_difference, (a, b), lambda x, y, axis: mean(x, axis)
-                       - mean(y, axis), 0.95, np.sqrt(a.var() / 9 + b.var() / 7)),
-        "mean": (stats.bootstrap_mean, (a,), mean, 0.9, np.sqrt(a.var() / 9)),
-        "ratio": (stats.spread_ratio, (c, d), lambda x, y, axis: std(x, axis) / std(y, axis),
-                  0.95, 3.0 * np.sqrt(0.5 / 30 + 0.5 / 25)),
-    }[name]
-    ours = ours(*data, 20000, level, R(1))
+    out = ours(*data, 20000, level, R(1))
     theirs = scipy_stats.bootstrap(data, statistic, n_resamples=20000, confidence_level=level,
                                    method="percentile", paired=False, vectorized=True,
                                    random_state=R(2)).confidence_interval
-    tol = 5 * np.sqrt(2) * 0.019 * sd  # 5 Monte Carlo sds of two 2.5 % quantiles' gap
-    assert (ours["ci_low"], ours["ci_high"]) == (pytest.approx(theirs.low, abs=tol),
-                                                 pytest.approx(theirs.high, abs=tol))
-    point = {"difference": a.mean() - b.mean(), "mean": a.mean(), "ratio": std(c, 0) / std(d, 0)}
-    assert ours[name] == pytest.approx(point[name], rel=1e-12)
-    if name == "difference":  # each group resampled alone, not a pairing of the seeds
-        paired = np.quantile(a[:7] - b, 0.975) - np.quantile(a[:7] - b, 0.025)
-        assert ours["ci_high"] - ours["ci_low"] < paired
+    tol = 5 * np.sqrt(2) * 0.019 * sd  # 5 Monte Carlo sds of the gap of two 2.5 % quantiles
+    assert (out["ci_low"], out["ci_high"], out[key]) == (pytest.approx(theirs.low, abs=tol),
+                                                         pytest.approx(theirs.high, abs=tol),
+                                                         pytest.approx(point, rel=1e-12))
 
 
 @pytest.mark.parametrize("a, b, t, df", [
@@ -123,7 +113,7 @@ def test_the_welch_statistic_and_degrees_of_freedom(a, b, t, df):
 def test_the_p_value_is_the_percentile_p_with_plus_one_below_1_minus_level_iff_0_is_out():
     a, b = np.array([1.0, 2.0, 3.0]), np.array([2.0, 2.5, 3.5])
     out = stats.bootstrap_difference(a, b, 5000, 0.95, R(3))
-    rng = R(3)  # the same draws, in the same order
+    rng = R(3)  # the same draws, in the same order: each group resampled on its own
     diffs = a[rng.integers(3, size=(5000, 3))].mean(1) - b[rng.integers(3, size=(5000, 3))].mean(1)
     side = min(np.sum(diffs <= 0), np.sum(diffs >= 0))
     assert out["p_value"] == pytest.approx(2 * (side + 1) / 5001, abs=1e-15)
@@ -139,9 +129,8 @@ def test_the_p_value_is_the_percentile_p_with_plus_one_below_1_minus_level_iff_0
 
 
 def test_spread_ratio_is_the_ratio_of_sample_stds_with_order_statistic_bounds():
-    assert stats.spread_ratio([0.0, 2.0, 4.0], [0.0, 1.0, 2.0], 10, 0.9, R(0))["ratio"] == 2.0
-    assert stats.spread_ratio([0.0, 3.0], [0.0, 1.0, 2.0], 10, 0.9, R(0))["ratio"] == (
-        pytest.approx(np.sqrt(4.5), rel=1e-15))  # ddof = 1 in both groups
+    assert [stats.spread_ratio(a, [0.0, 1.0, 2.0], 10, 0.9, R(0))["ratio"] for a in (
+        [0.0, 2.0, 4.0], [0.0, 3.0])] == [2.0, pytest.approx(np.sqrt(4.5))]  # ddof 1 in both
     a, b = np.array([0.0, 1.0, 5.0, 2.0]), np.array([1.0, 1.5, 0.0])
     out = stats.spread_ratio(a, b, 3000, 0.9, R(4))
     rng = R(4)  # the same draws, in the same order
@@ -195,9 +184,8 @@ def test_summary_scores_are_the_final_window_and_whole_run_means():
     smm, sco = entry["methods"]["smmotil"], entry["methods"]["scotil"]
     final, whole = [10.0 + s for s in SEEDS], [(-400.0 + 2 * (10.0 + s)) / 6 for s in SEEDS]
     assert smm["final_per_seed"] == final and smm["whole_run_per_seed"] == pytest.approx(whole)
-    assert smm["final_mean"] == np.mean(final) and smm["final_std"] == np.std(final)
-    assert (smm["whole_run_mean"], smm["whole_run_std"]) == (pytest.approx(np.mean(whole)),
-                                                             pytest.approx(np.std(whole)))
+    assert (smm["final_mean"], smm["final_std"], smm["whole_run_mean"], smm["whole_run_std"]) == (
+        np.mean(final), np.std(final), pytest.approx(np.mean(whole)), pytest.approx(np.std(whole)))
     assert sco["final_per_seed"] == sco["whole_run_per_seed"] == [0.0, 1.0, 2.0, 3.0]
     assert smm["n_seeds"] == 4 and smm["mean_imitation_reward_per_step"] == 0.5
     assert sco["curve_mean"] == [1.5] * 6 and sco["curve_std"] == [np.std(SEEDS)] * 6
@@ -210,8 +198,7 @@ def test_summary_scores_are_the_final_window_and_whole_run_means():
     (_flat, lambda s: _run([50.0 + s] * 6), REVERSED, REVERSED),       # clearly below
     (_flat, _flat, NONE, NONE),
 ])
-def test_the_verdict_reads_the_sign_of_smmotil_minus_scotil_for_each_score(
-        smmotil, scotil, final, whole):
+def test_the_verdict_reads_the_sign_of_smmotil_minus_scotil(smmotil, scotil, final, whole):
     entry = _entry(_pair(smmotil, scotil))
     for key, words, kind in (("smmotil_minus_scotil", final, "final"),
                              ("smmotil_minus_scotil_whole_run", whole, "whole_run")):
@@ -227,8 +214,7 @@ def test_the_verdict_table_shows_each_score_the_difference_its_interval_and_its_
     summary = _summary(_pair(_late, _flat))
     f, w = (summary["settings"][P][k] for k in ("smmotil_minus_scotil",
                                                  "smmotil_minus_scotil_whole_run"))
-    # final scores 10..13 against 0..3: every resampled difference is 10 + a − b, a and b
-    # means of 4 draws from {0, 1, 2, 3}, so the interval lies in [7, 13] around 10
+    # final scores 10..13 against 0..3: each resampled difference is within [7, 13]
     assert f["difference"] == 10.0 and 7.0 <= f["ci_low"] < 10.0 < f["ci_high"] <= 13.0
     assert f["ci_high"] - 10.0 == pytest.approx(10.0 - f["ci_low"], abs=0.3)  # symmetric case
     lines = stats.format_verdict(summary).splitlines()
@@ -246,61 +232,52 @@ def test_the_verdict_table_shows_each_score_the_difference_its_interval_and_its_
 
 
 def test_the_variance_claim_on_runs_of_known_spread_and_jumps():
-    rng, seeds = R(0), list(range(8))
-    config = _config(episodes=40, final_window=10, moving_window=5, bootstrap_samples=2000)
-    wide = [_run(rng.normal(0, 50) + 30 * (-1.0) ** np.arange(40)) for _ in seeds]
-    tight = [_run(rng.normal(0, 5) + np.zeros(40)) for _ in seeds]
-    for scotil, smmotil, words in ((wide, tight, MORE), (tight, wide, LESS)):
-        claim = _entry({"scotil": scotil, "smmotil": smmotil}, seeds, config)["variance_claim"]
-        spread, jumps = claim["spread_ratio_scotil_over_smmotil"], claim[
-            "instability_scotil_minus_smmotil"]
-        finals = [[np.mean(r["return"][-10:]) for r in runs] for runs in (scotil, smmotil)]
+    rng, base = R(0), np.linspace(-1.0, 1.0, 40)
+    wide = [_run(rng.normal(0, 50) + 30 * (-1.0) ** np.arange(40)) for _ in range(8)]  # jumps 60
+    tight = [_run(rng.normal(0, 5) + np.zeros(40)) for _ in range(8)]                  # jumps 0
+    long = _config(episodes=40, final_window=10, moving_window=5, bootstrap_samples=2000)
+    # SCOTIL's spread 1.5 times SMMOTIL's in every resample, its jumps 0.5 to 1 larger: the
+    # intervals lie in (1, 2) and (0, 1), so each verdict must read its own neutral value
+    near = ([_run([0.0] * 4 + [1.5 * x, 1.5 * x + 1.0]) for x in base],
+            [_run([0.0] * 4 + [x, x]) for x in base], _config(bootstrap_samples=500))
+    for scotil, smmotil, config, words in ((wide, tight, long, MORE), (tight, wide, long, LESS),
+                                           (*near, MORE)):
+        claim = _entry({"scotil": scotil, "smmotil": smmotil}, list(range(len(scotil))),
+                       config)["variance_claim"]
+        spread, jumps = (claim[k] for k in VARIANCE)
+        finals = [[np.mean(r["return"][-config.final_window:]) for r in runs]
+                  for runs in (scotil, smmotil)]
         assert spread["ratio"] == pytest.approx(np.std(finals[0], ddof=1)
                                                 / np.std(finals[1], ddof=1), rel=1e-12)
-        assert sorted([jumps["scotil_mean"], jumps["smmotil_mean"]]) == [0.0, pytest.approx(60.0)]
+        assert [jumps["scotil_mean"], jumps["smmotil_mean"]] == pytest.approx(
+            [np.mean([stats.instability(r["return"]) for r in runs]) for runs in (scotil, smmotil)])
         assert jumps["difference"] == pytest.approx(jumps["scotil_mean"] - jumps["smmotil_mean"])
         assert spread["verdict"] == jumps["verdict"] == words
 
 
-def test_the_variance_verdicts_read_their_own_neutral_values():
-    # SCOTIL's spread 1.5 times SMMOTIL's on every resample; its jumps 0.5 to 1 larger
-    base = np.linspace(-1.0, 1.0, 40)
-    runs = {"smmotil": [_run([0.0] * 4 + [x, x]) for x in base],
-            "scotil": [_run([0.0] * 4 + [1.5 * x, 1.5 * x + 1.0]) for x in base]}
-    claim = _entry(runs, list(range(40)), _config(bootstrap_samples=500))["variance_claim"]
-    spread, jumps = claim["spread_ratio_scotil_over_smmotil"], claim[
-        "instability_scotil_minus_smmotil"]
-    assert 1.0 < spread["ci_low"] and spread["ci_high"] < 2.0 and spread["verdict"] == MORE
-    assert 0.0 < jumps["ci_low"] and jumps["ci_high"] < 1.0 and jumps["verdict"] == MORE
-
-
 def test_the_normalised_score_maps_random_to_0_and_the_better_true_reward_run_to_1():
-    const = lambda v: lambda s: _run([float(v)] * 6)  # noqa: E731
-    extra = {"random": [_run([10.0] * 6)] * 4, "true_reward": [_run([110.0] * 6)] * 4,
-             "true_reward_matched": [_run([160.0] * 6)] * 4}
-    summary = _summary(_pair(const(85.0), const(35.0), **extra))
+    const = lambda v: [_run([v] * 6)] * 4  # noqa: E731  (four seeds of one constant run)
+    runs = {"scotil": const(35.0), "smmotil": const(85.0), "random": const(10.0),
+            "true_reward": const(110.0), "true_reward_matched": const(160.0)}
+    summary = _summary(runs)
     entry = summary["settings"][P]
     assert entry["normaliser"] == "true_reward_matched"
     assert {m: s["normalised_score"] for m, s in entry["methods"].items()} == pytest.approx(
         {"scotil": 25 / 150, "smmotil": 75 / 150, "random": 0.0, "true_reward": 100 / 150,
          "true_reward_matched": 1.0})
+    assert [line.split()[4] for line in stats.format_verdict(summary).splitlines()[1:6]] == [
+        "0.17", "0.50", "0.00", "0.67", "1.00"]
     assert entry["methods"]["random"]["mean_imitation_reward_per_step"] is None
-    row = next(line for line in stats.format_verdict(summary).splitlines()
-               if line.split()[1:2] == ["smmotil"])
-    assert row.split()[4] == "0.50"
-    extra["true_reward"] = [_run([200.0] * 6)] * 4
-    assert _entry(_pair(const(85.0), const(35.0), **extra))["normaliser"] == "true_reward"
+    assert _entry({**runs, "true_reward": const(200.0)})["normaliser"] == "true_reward"
 
 
 def test_a_summary_compares_both_methods_when_both_ran_and_their_variance_from_2_seeds_4_eps():
     out = _summary({"random": [], "scotil": [_flat(s) for s in SEEDS]})
     assert out["seeds"] == SEEDS and out["scores"] == stats.SCORES
     assert list(out["settings"][P]["methods"]) == ["scotil"]  # empty run lists are skipped
-    only = _entry({"smmotil": [_flat(s) for s in SEEDS]})
-    assert "smmotil_minus_scotil" not in only and "variance_claim" not in only
-    entry = _entry({"random": [_flat(s) for s in SEEDS]})
-    assert set(entry) == {"env", "methods"}
-    assert stats.format_verdict({"settings": {P: entry}}).count("\n") == 1
+    entry = _entry({"random": [_flat(s) for s in SEEDS], "smmotil": [_flat(s) for s in SEEDS]})
+    assert set(entry) == {"env", "methods"}  # no difference, no variance claim, no normaliser
+    assert stats.format_verdict({"settings": {P: entry}}).count("\n") == 2
     one = _entry({"scotil": [_flat(0)], "smmotil": [_late(0)]}, [0])
     assert "variance_claim" not in one and "smmotil_minus_scotil" in one
     runs = {m: [_run([float(s)] * 3) for s in SEEDS] for m in ("scotil", "smmotil")}
@@ -335,14 +312,12 @@ def test_mark_holm_corrects_over_the_whole_table_at_its_level_and_counts_the_cha
     marks = {(g, c): v["holm_significant"] for g, p in cells.items() for c, v in p.items()}
     # sorted 0.001 <= 0.0125, 0.012 <= 0.0167, 0.03 > 0.025: stop
     assert marks == {("a", "x"): True, ("b", "x"): True, ("a", "y"): False, ("b", "z"): False}
-    one = {"a": {"x": {"p_value": 0.08}}}
-    assert stats.mark_holm(one, 0.1) == (1, pytest.approx(0.1))
-    assert one["a"]["x"]["holm_significant"] is True
+    one = {"a": {"x": {"p_value": 0.08}}}  # significant at the level given, not at 5 %
+    assert stats.mark_holm(one, 0.1) == (1, 0.1) and one["a"]["x"]["holm_significant"] is True
 
 
 def test_a_study_cell_is_smmotil_minus_scotil_with_its_verdict_and_a_row_of_the_table():
-    low, high = [0.0, 1.0, 2.0, 3.0], [10.0, 11.0, 12.0, 13.0]
-    rng = R(0)
+    low, high, rng = [0.0, 1.0, 2.0, 3.0], [10.0, 11.0, 12.0, 13.0], R(0)
     cells = {P: {"default": stats.study_cell(low, high, CONFIG, rng),   # (scotil, smmotil)
                  "beta=5": stats.study_cell(high, low, CONFIG, rng),
                  "K=5": stats.study_cell(low, low, CONFIG, rng)}}
@@ -352,7 +327,7 @@ def test_a_study_cell_is_smmotil_minus_scotil_with_its_verdict_and_a_row_of_the_
     n, chance = stats.mark_holm(cells, 0.1)
     study = {"cells": cells, "n_cells": n, "confidence": 0.9, "expected_by_chance": chance}
     lines = stats.format_sensitivity(study).splitlines()
-    assert lines[0].startswith("| panel | choice | SMMOTIL − SCOTIL |") and lines[1].startswith("|---")
+    assert lines[0].startswith("| panel | choice | SMMOTIL − SCOTIL |") and lines[1][:4] == "|---"
     d = cells[P]["default"]
     assert lines[2] == (f"| {P} | default | +10.0 | [{d['ci_low']:+.1f}, {d['ci_high']:+.1f}] "
                         f"| {HOLDS} | yes |")

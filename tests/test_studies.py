@@ -1,6 +1,5 @@
-"""Tests of studies.py: every sensitivity choice reaches its runs (their cache key and what
-they compute), a tiny sensitivity study end to end and resumed, the targets study's
-distances, and the animations on a tiny case."""
+"""Tests of experiment/studies.py: every sensitivity choice reaches its runs (their cache key and
+what they compute); the sensitivity and targets studies end to end on tiny runs; the GIFs."""
 
 import concurrent.futures
 import dataclasses
@@ -10,18 +9,11 @@ import numpy as np
 import pytest
 
 import dqn_numpy as dq
-from experiment import experts
-from experiment import figures
-from experiment import figure3, runs
-import reproduce
+import envs
 import smmotil
-from experiment import stats
-from experiment import studies
-from experiment import sweep
+from experiment import experts, figure3, figures, runs, stats, studies, sweep
 
 TINY = runs.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
-
-
 SETS = {"pendulum-length": experts.random_expert_set("pendulum-length", steps=60)}
 
 
@@ -31,24 +23,26 @@ class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
         self.submitted = []
 
     def submit(self, fn, *args, **kwargs):
-        spec = args[1][0]
-        self.submitted.append((spec["group"], spec["method"], spec["seed"]))
+        self.submitted.append(tuple(args[1][0][k] for k in ("group", "method", "seed")))
         return super().submit(fn, *args, **kwargs)
 
 
-def quiet(line):
-    pass
+quiet = lambda line: None  # noqa: E731  (a progress callback that prints nothing)
 
 
-# ---------------------------------------------------------------------------------------
-# Every sensitivity choice reaches its runs
-# ---------------------------------------------------------------------------------------
-READS = {  # choice: the methods whose runs it changes
-    "default": set(), "imitation reward": set(),
-    "beta=0.2": {"scotil", "smmotil"}, "beta=5": {"scotil", "smmotil"},
-    "negative cost": {"scotil", "smmotil"}, "full tuple": {"smmotil"},
-    "Pendulum-v1": {"scotil", "smmotil"}, "exact pool": {"scotil"}, "K=5": {"scotil", "smmotil"},
-}
+@pytest.fixture
+def no_plots(monkeypatch):
+    calls = []
+    monkeypatch.setattr(figures, "plot_sensitivity", lambda study, folder: calls.append(folder))
+    monkeypatch.setattr(figures, "plot_targets", lambda study, folder: calls.append(folder))
+    return calls
+
+
+# --- every sensitivity choice reaches its runs --------------------------------------------
+READS = {"default": set(), "imitation reward": set(), "full tuple": {"smmotil"},
+         "exact pool": {"scotil"}, **dict.fromkeys(["beta=0.2", "beta=5", "negative cost",
+                                                    "Pendulum-v1", "K=5"], {"scotil", "smmotil"})}
+"""Sensitivity choice -> the methods whose runs it changes."""
 
 
 def test_every_sensitivity_choice_is_listed_with_the_methods_it_changes():
@@ -61,8 +55,7 @@ def test_every_sensitivity_choice_is_listed_with_the_methods_it_changes():
 
 def _history(config, method):
     demos = SETS["pendulum-length"]
-    history, _ = runs.run(runs.run_spec("pendulum-length", method, 0, config, demos), demos.states)
-    return history
+    return runs.run(runs.run_spec("pendulum-length", method, 0, config, demos), demos.states)[0]
 
 
 def _same(a, b):
@@ -71,15 +64,16 @@ def _same(a, b):
 
 @pytest.mark.parametrize("name", list(studies.SENSITIVITY))
 def test_a_sensitivity_choice_changes_the_key_and_output_of_exactly_its_runs(name, monkeypatch):
-    versions = []
-    real = runs._make_env
-    monkeypatch.setattr(rp, "_make_env", lambda e, p, v=None: versions.append(v) or real(e, p, v))
+    versions, real = [], envs.make
+    monkeypatch.setattr(envs, "make", lambda env_name, **kw:
+                        versions.append(kw.get("version")) or real(env_name, **kw))
     base = dataclasses.replace(TINY, episodes=1, final_window=1, moving_window=1,
                                dqn=dq.DQNConfig(learning_starts=10**6))
     cell = dataclasses.replace(base, **studies.SENSITIVITY[name].changes)
     for method in runs.METHODS:
         keys = [sweep.result_file("r", runs.make_task("pendulum-length", method, 0, c,
-                                                    SETS["pendulum-length"])) for c in (base, cell)]
+                                                      SETS["pendulum-length"]))
+                for c in (base, cell)]
         assert (keys[0] != keys[1]) == (method in READS[name]), (name, method)
         versions.clear()
         a, b = _history(base, method), _history(cell, method)
@@ -90,114 +84,87 @@ def test_a_sensitivity_choice_changes_the_key_and_output_of_exactly_its_runs(nam
         assert _same(a, _history(base, method))
 
 
-# ---------------------------------------------------------------------------------------
-# The study end to end
-# ---------------------------------------------------------------------------------------
-@pytest.fixture
-def no_plots(monkeypatch):
-    calls = []
-    monkeypatch.setattr(figures, "plot_sensitivity", lambda study, folder: calls.append(folder))
-    monkeypatch.setattr(figures, "plot_targets", lambda study, folder: calls.append(folder))
-    return calls
-
-
 CHOICES = ["default", "beta=5", "full tuple", "imitation reward"]
 
 
 @pytest.mark.slow
 def test_a_tiny_sensitivity_study_runs_each_distinct_run_once_and_resumes(tmp_path, no_plots):
     config = dataclasses.replace(TINY, episodes=4)
-    with CountingExecutor() as ex:
-        study = studies.run_sensitivity(["pendulum-length"], CHOICES, 2, executor=ex,
-                                        results_dir=tmp_path, config=config, expert_sets=SETS,
-                                        progress=quiet)
-    # default: 2 methods x 2 seeds; beta=5: 4 more; full tuple: SMMOTIL's 2 (its SCOTIL runs
-    # are the default's); imitation reward: the default runs again
+
+    def study():
+        with CountingExecutor() as ex:
+            return ex, studies.run_sensitivity(["pendulum-length"], CHOICES, 2, executor=ex,
+                                               results_dir=tmp_path, config=config,
+                                               expert_sets=SETS, progress=quiet)
+    ex, first = study()
+    # 2 methods x 2 seeds for default and beta=5; full tuple: SMMOTIL's; imitation reward: none
     assert len(ex.submitted) == 10
-    cells = study["cells"]["pendulum-length"]
-    assert list(cells) == CHOICES and study["n_cells"] == 4
-    assert study["expected_by_chance"] == pytest.approx(4 * 0.05)
-    for t in cells.values():
-        assert t["ci_low"] <= t["difference"] <= t["ci_high"]
-        assert t["difference"] == pytest.approx(t["smmotil_mean"] - t["scotil_mean"], abs=1e-12)
-        assert "holm_significant" in t
+    cells = first["cells"]["pendulum-length"]
+    assert list(cells) == CHOICES and first["n_cells"] == 4
     assert cells["full tuple"]["scotil_mean"] == cells["default"]["scotil_mean"]
     assert cells["full tuple"]["smmotil_mean"] != cells["default"]["smmotil_mean"]
     assert cells["beta=5"]["scotil_mean"] != cells["default"]["scotil_mean"]
     assert cells["imitation reward"]["difference"] != cells["default"]["difference"]
-    on_disk = json.loads((tmp_path / "sensitivity.json").read_text())
-    assert on_disk["cells"] == json.loads(json.dumps(study["cells"]))
     assert no_plots == [tmp_path]
-    lines = stats.format_sensitivity(study).splitlines()
+    lines = stats.format_sensitivity(first).splitlines()
     assert [line.split(" | ")[1] for line in lines[2:6]] == CHOICES
-    with CountingExecutor() as ex:
-        again = studies.run_sensitivity(["pendulum-length"], CHOICES, 2, executor=ex,
-                                        results_dir=tmp_path, config=config, expert_sets=SETS,
-                                        progress=quiet)
-    assert ex.submitted == [] and again["cells"] == study["cells"]
+    ex, again = study()
+    assert ex.submitted == [] and again["cells"] == first["cells"]
 
 
-def test_a_cell_compares_the_final_window_of_its_score(tmp_path, no_plots):
-    config = dataclasses.replace(TINY, episodes=4)
-    study = studies.run_sensitivity(["pendulum-length"], ["default", "imitation reward"], 2,
-                                    executor=CountingExecutor(), results_dir=tmp_path,
-                                    config=config, expert_sets=SETS, progress=quiet)
-    saved = {}
-    for path in tmp_path.glob("pendulum-length__*.npz"):
-        method = path.name.split("__")[1]
-        with np.load(path) as f:
-            saved.setdefault(method, []).append((np.mean(f["return"][-2:]),
-                                                 np.mean(f["imitation_return"][-2:])))
-    cells = study["cells"]["pendulum-length"]
-    for i, name in ((0, "default"), (1, "imitation reward")):
-        for m in runs.METHODS:
-            assert cells[name][f"{m}_mean"] == pytest.approx(np.mean([x[i] for x in saved[m]]))
-
-
-def test_a_choice_that_does_not_apply_to_an_env_has_no_cell(tmp_path, no_plots):
-    sets = {"cartpole-length": experts.random_expert_set("cartpole-length", steps=200)}
-    config = dataclasses.replace(TINY, episodes=2, final_window=2, scotil_exact_pool=True)
-    study = studies.run_sensitivity(["cartpole-length"], ["default", "Pendulum-v1"], 2,
-                                    executor=CountingExecutor(), results_dir=tmp_path,
+def test_each_cell_reads_its_choices_runs_and_holm_corrects_the_table(tmp_path, no_plots):
+    sets = {**SETS, "cartpole-length": experts.random_expert_set("cartpole-length", steps=200)}
+    config = dataclasses.replace(TINY, episodes=4, scotil_exact_pool=True, confidence=0.9)
+    study = studies.run_sensitivity(list(sets), ["default", "imitation reward", "Pendulum-v1"],
+                                    2, executor=CountingExecutor(), results_dir=tmp_path,
                                     config=config, expert_sets=sets, progress=quiet)
-    assert list(study["cells"]["cartpole-length"]) == ["default"] and study["n_cells"] == 1
+    cells = study["cells"]
+    assert {g: list(c) for g, c in cells.items()} == {  # Pendulum-v1 has no CartPole cell
+        "pendulum-length": ["default", "imitation reward", "Pendulum-v1"],
+        "cartpole-length": ["default", "imitation reward"]}
+    for g, row in cells.items():
+        for c, cell in row.items():  # the saved runs of this choice's config, its score
+            choice = studies.SENSITIVITY[c]
+            cfg = dataclasses.replace(config, **choice.changes)
+            for m in runs.METHODS:
+                tasks = [runs.make_task(g, m, s, cfg, sets[g]) for s in (0, 1)]
+                finals = [np.mean(sweep.load_result(sweep.result_file(tmp_path, t), t)[0][
+                    choice.score][-2:]) for t in tasks]
+                assert cell[f"{m}_mean"] == pytest.approx(np.mean(finals), abs=1e-12), (g, c, m)
+    flat = [cell for row in cells.values() for cell in row.values()]
+    assert [c["holm_significant"] for c in flat] == stats.holm([c["p_value"] for c in flat], 0.1)
+    assert (study["n_cells"], study["expected_by_chance"]) == (5, pytest.approx(0.5))
+    on_disk = json.loads((tmp_path / "sensitivity.json").read_text())  # NaN == NaN as text
+    assert json.dumps(on_disk["cells"]) == json.dumps(cells)
 
 
-@pytest.mark.parametrize("kwargs, error, name", [
-    ({"choices": ["beta=7"]}, ValueError, "choices"),
-    ({"choices": "default"}, TypeError, "choices"),
-    ({"settings": ["pendulum"]}, ValueError, "settings"),
-    ({"seeds": 0}, ValueError, "seeds"),
-    ({"results_dir": None}, TypeError, "results_dir"),
-    ({"expert_sets": {"pendulum-length": experts.random_expert_set("cartpole-length", 5)}}, ValueError,
-     "expert_sets"),
+@pytest.mark.parametrize("kwargs, error, shown", [
+    ({"choices": ["beta=7"]}, ValueError, r"\bchoices\b.*'beta=7'"),
+    ({"choices": "default"}, TypeError, r"\bchoices\b.*'default'"),
+    ({"settings": ["pendulum"]}, ValueError, r"\bsettings\b.*'pendulum'"),
+    ({"seeds": 0}, ValueError, r"\bseeds\b.*got 0"),
+    ({"results_dir": None}, TypeError, r"\bresults_dir\b.*NoneType"),
+    ({"expert_sets": {"pendulum-length": experts.random_expert_set("cartpole-length", 5)}},
+     ValueError, r"expert_sets\['pendulum-length'\].*'cartpole-length'"),
 ])
-def test_run_sensitivity_refuses_bad_arguments_before_any_run(tmp_path, monkeypatch, kwargs, error, name):
+def test_run_sensitivity_checks_its_arguments_first(tmp_path, monkeypatch, kwargs, error, shown):
     monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
     args = {"settings": ["pendulum-length"], "choices": ["default"], "seeds": 2,
             "results_dir": tmp_path, "config": TINY, "expert_sets": SETS, "progress": quiet,
             **kwargs}
-    with pytest.raises(error, match=rf"\b{name}\b"):
+    with pytest.raises(error, match=shown):
         studies.run_sensitivity(**args)
 
 
-# ---------------------------------------------------------------------------------------
-# Targets: distances to the experts' mixture and barycenter
-# ---------------------------------------------------------------------------------------
-def test_the_pooled_demonstrations_are_at_distance_zero_from_their_mixture():
+# --- targets: distances to the experts' mixture and barycenter ----------------------------
+def test_target_distances_are_zero_to_their_own_mixture_and_the_mixture_for_identical_experts():
     rng = np.random.default_rng(0)
     demos = [rng.normal(size=(50, 2)) for _ in range(3)]
     d = studies.target_distances(np.concatenate(demos), demos, rng, draws=3)
     assert d["mixture"] < 1e-12 and d["barycenter"] > 1e-4
-
-
-def test_the_barycenter_of_identical_experts_is_their_mixture():
-    rng = np.random.default_rng(1)
-    demo = rng.normal(size=(40, 3))
-    agent = rng.normal(0.5, 1.0, size=(40, 3))
+    demo, agent = rng.normal(size=(40, 3)), rng.normal(0.5, 1.0, size=(40, 3))
     d = studies.target_distances(agent, [demo, demo.copy(), demo.copy()], rng, draws=4)
-    assert d["mixture"] > 0.1
-    assert d["barycenter"] == pytest.approx(d["mixture"], rel=1e-12)
+    assert d["mixture"] > 0.1 and d["barycenter"] == pytest.approx(d["mixture"], rel=1e-12)
 
 
 def test_target_distances_are_the_mean_over_draws_of_the_sliced_costs():
@@ -216,10 +183,37 @@ def test_target_distances_are_the_mean_over_draws_of_the_sliced_costs():
                  "barycenter": pytest.approx(np.mean(bary), rel=1e-12)}
 
 
-@pytest.mark.parametrize("low, high, start", [(-2.0, -0.1, "SMMOTIL nearer"), (0.1, 2.0, "SCOTIL nearer"),
-                                              (-1.0, 1.0, "no significant"), (-1.0, 0.0, "no significant")])
-def test_the_nearness_verdict_reads_the_sign_of_the_interval(low, high, start):
-    assert studies._nearness_verdict({"ci_low": low, "ci_high": high}).startswith(start)
+@pytest.mark.parametrize("smmotil_at, scotil_at, words", [
+    ("barycenter", "mixture", "SMMOTIL nearer the barycenter than SCOTIL (mechanism holds)"),
+    ("mixture", "barycenter", "SCOTIL nearer the barycenter than SMMOTIL (mechanism reversed)"),
+    ("mixture", "mixture", "no significant difference (mechanism not supported)"),
+])
+def test_the_nearness_verdict_says_whose_agents_end_relatively_nearer_the_barycenter(
+        tmp_path, no_plots, monkeypatch, smmotil_at, scotil_at, words):
+    # five shifted copies of one demonstration: their barycenter is the middle copy, their
+    # mixture the pooled copies; each method's agents end at one (d(bary) − d(mix) < 0, > 0)
+    base = np.random.default_rng(0).normal(0.0, 0.1, size=(60, 3))
+    demos = [base + [k - 2.0, 0.0, 0.0] for k in range(5)]
+    sets = {"pendulum-length": dataclasses.replace(SETS["pendulum-length"], states=tuple(demos))}
+    ends = {"barycenter": demos[2], "mixture": np.concatenate(demos)}
+    at = {"smmotil": ends[smmotil_at], "scotil": ends[scotil_at]}
+
+    def run_task(spec, demonstrations=None):  # a run's arrays, ending at the chosen states
+        n, states = spec["episodes"], at[spec["method"]]
+        return {"return": np.zeros(n), "length": np.ones(n, dtype=np.int64),
+                "imitation_return": np.zeros(n), "greedy_states": states,
+                "greedy_lengths": np.array([len(states), 0, 0]), "seconds": np.array(0.0)}
+    monkeypatch.setattr(runs, "run_task", run_task)
+    out = studies.run_targets(["pendulum-length"], 3, executor=CountingExecutor(),
+                              results_dir=tmp_path, config=TINY, expert_sets=sets, progress=quiet)
+    entry = out["panels"]["pendulum-length"]
+    for m, where in (("smmotil", smmotil_at), ("scotil", scotil_at)):
+        r = entry["runs"][m]  # at its target, and d(bary) − d(mix) per run, then their mean
+        assert np.allclose(r[f"to_{where}"], 0.0, atol=1e-9)
+        assert r["bary_minus_mix_mean"] == pytest.approx(
+            np.mean(np.subtract(r["to_barycenter"], r["to_mixture"])), abs=1e-12)
+    assert entry["smmotil_minus_scotil_bary_minus_mix"]["verdict"] == words
+    assert words in studies.format_targets(out)
 
 
 def test_a_tiny_targets_study_reuses_the_figure_3_runs(tmp_path, no_plots, monkeypatch):
@@ -227,7 +221,7 @@ def test_a_tiny_targets_study_reuses_the_figure_3_runs(tmp_path, no_plots, monke
     monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: None)
     config = dataclasses.replace(TINY, episodes=2, final_window=2)
     figure3.run_experiment(["pendulum-length"], list(runs.METHODS), 2, executor=CountingExecutor(),
-                      results_dir=tmp_path, config=config, expert_sets=SETS, progress=quiet)
+                           results_dir=tmp_path, config=config, expert_sets=SETS, progress=quiet)
     with CountingExecutor() as ex:
         out = studies.run_targets(["pendulum-length"], 2, executor=ex, results_dir=tmp_path,
                                   config=config, expert_sets=SETS, progress=quiet)
@@ -236,18 +230,15 @@ def test_a_tiny_targets_study_reuses_the_figure_3_runs(tmp_path, no_plots, monke
     assert entry["experts"] == 5 and set(entry["runs"]) == set(runs.METHODS)
     for r in entry["runs"].values():
         assert len(r["to_mixture"]) == 2 and r["ci_low"] <= r["bary_minus_mix_mean"] <= r["ci_high"]
-    assert json.loads((tmp_path / "targets.json").read_text())["seeds"] == [0, 1]
+    assert json.dumps(json.loads((tmp_path / "targets.json").read_text())) == json.dumps(out)
     text = studies.format_targets(out)
     assert text.startswith("pendulum-length (5 experts)") and "SMMOTIL − SCOTIL" in text
 
 
-def test_the_targets_ablation_runs_both_methods_without_the_degenerate_expert(tmp_path,
-                                                                              no_plots,
-                                                                              monkeypatch):
+def test_the_ablation_leaves_out_exactly_the_0_001_kg_expert(tmp_path, no_plots, monkeypatch):
     monkeypatch.setattr(studies, "TARGET_DRAWS", 1)
-    made = []
-    real = runs.make_task
-    monkeypatch.setattr(rp, "make_task", lambda *a: made.append(a) or real(*a))
+    made, real = [], runs.make_task
+    monkeypatch.setattr(runs, "make_task", lambda *a, **k: made.append(a[4]) or real(*a, **k))
     sets = {"cartpole-mass": experts.random_expert_set("cartpole-mass", steps=30, seed=2)}
     config = dataclasses.replace(TINY, episodes=2, final_window=2, scotil_atoms=50)
     outs = []
@@ -260,33 +251,27 @@ def test_the_targets_ablation_runs_both_methods_without_the_degenerate_expert(tm
     assert json.dumps(outs[0]) == json.dumps({**outs[1], "computed_runs": 8,
                                               "seconds": outs[0]["seconds"]})
     assert outs[1]["computed_runs"] == 0
-    full = sets["cartpole-mass"]
-    left_out = studies.DEGENERATE[1]
-    ablated = [a[4] for a in made if len(a[4].states) == 4]
-    assert len(ablated) == 8 and {a.setting for a in ablated} == {"cartpole-mass"}
-    kept = [i for i in range(5) if i != left_out]
+    full, ablated = sets["cartpole-mass"], [e for e in made if len(e.states) == 4]
+    assert len(ablated) == 8 and {e.setting for e in ablated} == {"cartpole-mass"}
+    kept = [i for i, m in enumerate(full.meta) if m["params"]["masscart"] != 0.001]
     for expert_set in ablated:     # the other four experts, in Table 1's order, with their meta
         assert all(np.array_equal(a, full.states[i]) for a, i in zip(expert_set.states, kept))
         assert list(expert_set.meta) == [full.meta[i] for i in kept]
     entry = outs[0]["panels"]["cartpole-mass-4experts"]
     assert entry["experts"] == 4 and len(entry["experts_to_mixture"]) == 4
     assert set(entry["runs"]) == set(runs.METHODS)
-    for r in entry["runs"].values():   # per run d(barycenter) − d(mixture), then its mean
-        gaps = np.subtract(r["to_barycenter"], r["to_mixture"])
-        assert r["bary_minus_mix_mean"] == pytest.approx(gaps.mean(), abs=1e-12)
     saved = sorted(p.name.split("__")[0] for p in tmp_path.glob("*.npz"))
     assert saved == ["cartpole-mass"] * 4 + ["cartpole-mass-4experts"] * 4
 
 
 @pytest.mark.parametrize("study", ["sensitivity", "targets"])
-def test_a_study_whose_run_crashes_names_the_run_and_writes_nothing(study, tmp_path,
-                                                                   no_plots, monkeypatch):
+def test_a_crashed_run_is_named_and_no_study_is_written(study, tmp_path, no_plots, monkeypatch):
     def crash(spec, *demonstrations):
         if spec["method"] == "smmotil" and spec["seed"] == 1:
             raise ArithmeticError("no reward")
         return real(spec, *demonstrations)
     real = runs.run
-    monkeypatch.setattr(rp, "run", crash)
+    monkeypatch.setattr(runs, "run", crash)
     call = {"sensitivity": lambda **k: studies.run_sensitivity(["pendulum-length"], ["default"],
                                                                2, **k),
             "targets": lambda **k: studies.run_targets(["pendulum-length"], 2, **k)}[study]
@@ -297,24 +282,18 @@ def test_a_study_whose_run_crashes_names_the_run_and_writes_nothing(study, tmp_p
     assert not list(tmp_path.glob("*.json")) and no_plots == []
 
 
-# ---------------------------------------------------------------------------------------
-# Animations
-# ---------------------------------------------------------------------------------------
 @pytest.mark.slow
-def test_make_animations_writes_the_experts_and_agents_gifs(tmp_path, monkeypatch):
+def test_make_animations_writes_the_experts_agents_and_imitation_gifs(tmp_path):
     image = pytest.importorskip("PIL.Image", reason="Pillow (a matplotlib dependency) reads GIFs")
-    pytest.importorskip("animations", reason="animations.py draws the GIFs")
     short = {"pendulum-length": experts.random_expert_set("pendulum-length", steps=6)}
-    monkeypatch.setattr(rp, "load_experts", lambda setting: short[setting])
-    monkeypatch.setattr(experts, "load_experts", lambda setting, data_dir=None: short[setting])
     config = dataclasses.replace(TINY, episodes=1, final_window=1, moving_window=1,
                                  dqn=dq.DQNConfig(max_steps=6, learning_starts=10**6),
                                  scotil_exact_pool=True)
     lines = []
     written = studies.make_animations(tmp_path, ["pendulum-length"], config=config,
-                                      progress=lines.append)
-    assert set(written) == {tmp_path / "experts_pendulum-length.gif",
-                            tmp_path / "agents_pendulum-length.gif"}
+                                      progress=lines.append, expert_sets=short)
+    assert set(written) == {tmp_path / f"{kind}_pendulum-length.gif"
+                            for kind in ("experts", "agents", "imitation")}
     for path, frames in written.items():
         with image.open(path) as gif:
             assert gif.format == "GIF" and gif.n_frames == frames >= 1

@@ -21,8 +21,6 @@ import pytest
 
 from experiment import sweep
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 def _toy(n, value, seconds=0.0):
     """A task function: a result of the shapes _toy_task declares, after `seconds`."""
@@ -30,8 +28,7 @@ def _toy(n, value, seconds=0.0):
     return {"x": np.full(n, float(value)), "k": np.arange(n, dtype=np.int64)}
 
 
-def _fail_with(exception, seconds=0.0):
-    time.sleep(seconds)
+def _fail_with(exception):
     raise exception
 
 
@@ -44,9 +41,7 @@ def _run(tasks, folder, score=None):
     """run_tasks on one thread (any Executor works): results, failures, computed, lines."""
     lines = []
     with concurrent.futures.ThreadPoolExecutor(1) as ex:
-        results, failures, computed = sweep.run_tasks(tasks, folder, ex, progress=lines.append,
-                                                      score=score)
-    return results, failures, computed, lines
+        return (*sweep.run_tasks(tasks, folder, ex, progress=lines.append, score=score), lines)
 
 
 def _computed(lines):
@@ -57,7 +52,8 @@ def _computed(lines):
 @pytest.fixture
 def restore_handlers():
     """The stop signals' handlers and the thread excepthook (a stop silences it) as they were."""
-    saved, hook = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}, threading.excepthook
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    hook = threading.excepthook
     yield
     for s, h in saved.items():
         signal.signal(s, h)
@@ -68,13 +64,8 @@ def restore_handlers():
 def test_atomic_write_replaces_the_file_whole_or_leaves_it_as_it_was(tmp_path):
     path, seen = tmp_path / "a.npz", []
     path.write_bytes(b"old")
-
-    def half_then_fail(f):
-        f.write(b"new, half")
-        raise OSError("disk full")
-
-    with pytest.raises(OSError, match="disk full"):
-        sweep.atomic_write(path, half_then_fail)
+    with pytest.raises(OSError, match="disk full"):  # half written, then a full disk
+        sweep.atomic_write(path, lambda f: (f.write(b"half"), _fail_with(OSError("disk full"))))
     assert path.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["a.npz"]
     sweep.atomic_write(path, lambda f: (seen.extend(p.name for p in tmp_path.iterdir()),
                                         f.write(b"new")))
@@ -87,33 +78,26 @@ def test_atomic_write_replaces_the_file_whole_or_leaves_it_as_it_was(tmp_path):
 def test_write_json_writes_indented_json_to_each_folder(tmp_path):
     (tmp_path / "b").mkdir()
     sweep.write_json({"a": [1, 2]}, (tmp_path, tmp_path / "b", tmp_path), "s.json")
-    for folder in (tmp_path, tmp_path / "b"):
-        assert (folder / "s.json").read_text() == json.dumps({"a": [1, 2]}, indent=1)
+    text = json.dumps({"a": [1, 2]}, indent=1)
+    assert {(folder / "s.json").read_text() for folder in (tmp_path, tmp_path / "b")} == {text}
 
 
-@pytest.mark.parametrize("a, b", [
-    (1, 1.0), (np.int64(3), 3.0), (np.float32(0.5), 0.5), ((1, 2), [1, 2]),
-    ({"a": (1,)}, {"a": [1.0]}), (np.bool_(True), True), (None, None), ("v0", "v0"),
-])
-def test_equal_values_have_one_canonical_form_and_one_digest(a, b):
-    assert sweep.canonical(a) == sweep.canonical(b)
-    assert sweep.digest(a) == sweep.digest(b)
+EQUAL = [(1, 1.0), (np.int64(3), 3.0), (np.float32(0.5), 0.5), ((1, 2), [1, 2]), (None, None),
+         ({"a": (1,), "b": 2}, {"b": 2.0, "a": [1.0]}), (np.bool_(True), True), ("v0", "v0")]
+OTHER = [(1, 2), (True, 1), ("1", 1), ({"a": 1}, {"b": 1}), ([1, 2], [2, 1]), (None, 0),
+         (0.1, 0.1 + 1e-15)]
 
 
-@pytest.mark.parametrize("a, b", [
-    (1, 2), (True, 1), ("1", 1), ({"a": 1}, {"b": 1}), ([1, 2], [2, 1]), (None, 0), (0.1, 0.1 + 1e-15),
-])
-def test_different_values_have_different_digests(a, b):
-    assert sweep.digest(a) != sweep.digest(b)
+@pytest.mark.parametrize("a, b, equal", [(*p, True) for p in EQUAL] + [(*p, False) for p in OTHER])
+def test_equal_values_and_only_they_have_one_canonical_form_and_one_digest(a, b, equal):
+    assert (sweep.digest(a) == sweep.digest(b)) is equal
+    assert sweep.canonical(a) == sweep.canonical(b) or not equal
 
 
-def test_digest_is_sha256_of_the_sorted_canonical_json_cut_to_length():
+def test_digest_is_the_sha256_of_canonical_json_and_canonical_refuses_what_is_not_plain_data():
     full = hashlib.sha256(json.dumps({"a": 1.0, "b": [2.0]}, sort_keys=True).encode()).hexdigest()
     assert sweep.digest({"b": (2,), "a": 1}) == full[:16]
     assert sweep.digest({"b": (2,), "a": 1}, 40) == full[:40]
-
-
-def test_canonical_keeps_bools_and_refuses_values_that_are_not_plain_data():
     assert sweep.canonical(True) is True and sweep.canonical(np.bool_(True)) is True
     with pytest.raises(TypeError, match=r"\bspec\b.*got object"):
         sweep.canonical({"a": object()})
@@ -121,75 +105,35 @@ def test_canonical_keeps_bools_and_refuses_values_that_are_not_plain_data():
         sweep.canonical(np.zeros(2))
 
 
-MODULE = '''"""A module."""
-
-
-RATE = 2
-
-
-def f(x):
-    """Scale x."""
-    return x * RATE + len("abc")
-'''
+MODULE = ('"""A module."""\nRATE = 2\n\n\ndef f(x):\n'
+          '    """Scale x."""\n    return x * RATE + len("abc")\n')
 
 
 def _code_digests(tmp_path, source):
     """code_digests of `source` as model.py beside an other.py, in a folder of their own."""
-    folder = tmp_path / str(len(list(tmp_path.iterdir())))
-    folder.mkdir()
+    (folder := tmp_path / str(len(list(tmp_path.iterdir())))).mkdir()
     (folder / "model.py").write_text(source)
     (folder / "other.py").write_text(MODULE)
     return sweep.code_digests([folder / "model.py", str(folder / "other.py")])
 
 
-@pytest.mark.parametrize("old, new", [
-    ("RATE = 2\n", "RATE = 2  # per step\n# a comment line\n"),           # comments
-    ('"""A module."""', '"""A module.\n\nWhat it does, at length."""'),   # the module docstring
-    ('"""Scale x."""', '"""Scale x by the rate."""'),                     # a function docstring
-    ('    """Scale x."""\n', ""),                                        # one removed
-    ("\n\n\ndef", "\ndef"),                                               # blank lines
-    ("x * RATE", "(x *\n            RATE)"),                             # line breaks
+@pytest.mark.parametrize("old, new, same", [
+    ("RATE = 2\n", "RATE = 2  # per step\n# a comment line\n", True),           # comments
+    ('"""A module."""', '"""A module.\n\nWhat it does, at length."""', True),   # docstrings
+    ('"""Scale x."""', '"""Scale x by the rate."""', True),
+    ('    """Scale x."""\n', "", True),                                        # one removed
+    ("\n\n\ndef", "\ndef", True),                                               # blank lines
+    ("x * RATE", "(x *\n            RATE)", True),                             # line breaks
+    ("RATE = 2", "RATE = 3", False), ('"abc"', '"abd"', False), ("x * RATE", "x + RATE", False),
 ])
-def test_an_edit_that_cannot_change_a_result_keeps_the_code_digest(tmp_path, old, new):
-    assert new != old and old in MODULE
-    assert _code_digests(tmp_path, MODULE.replace(old, new)) == _code_digests(tmp_path, MODULE)
-
-
-@pytest.mark.parametrize("old, new", [("RATE = 2", "RATE = 3"), ('"abc"', '"abd"'),
-                                      ("x * RATE", "x + RATE")])
-def test_a_one_token_code_change_changes_that_files_code_digest(tmp_path, old, new):
-    before, after = _code_digests(tmp_path, MODULE), _code_digests(tmp_path, MODULE.replace(old, new))
-    assert set(before) == set(after) == {"model.py", "other.py"} and len(before["model.py"]) == 16
-    assert after["model.py"] != before["model.py"] and after["other.py"] == before["other.py"]
-
-
-def test_a_code_change_names_a_new_result_file_so_the_saved_one_is_not_loaded(tmp_path):
-    source = tmp_path / "model.py"
-    source.write_text(MODULE)
-
-    def task():
-        return _toy_task(code=sweep.code_digests([source]))
-
-    _run({0: task()}, tmp_path)
-    saved = sweep.result_file(tmp_path, task())
-    source.write_text("# a comment\n" + MODULE)                          # no code change
-    assert sweep.result_file(tmp_path, task()) == saved
-    assert sweep.load_result(saved, task())[1] is None
-    source.write_text(MODULE.replace("RATE = 2", "RATE = 2.5"))          # one token
-    assert sweep.result_file(tmp_path, task()) != saved
-    assert sweep.load_result(sweep.result_file(tmp_path, task()), task()) == (None, "missing")
+def test_the_code_digest_changes_with_the_code_only(tmp_path, old, new, same):
+    before, after = (_code_digests(tmp_path, code) for code in (MODULE, MODULE.replace(old, new)))
+    assert new != old and old in MODULE and set(before) == set(after) == {"model.py", "other.py"}
+    assert (after["model.py"] == before["model.py"]) is same and len(before["model.py"]) == 16
+    assert after["other.py"] == before["other.py"]
 
 
 # --- The saved-run cache ---------------------------------------------------------------
-def test_result_file_carries_the_name_and_a_12_character_digest_of_spec_and_code(tmp_path):
-    task = _toy_task()
-    path = sweep.result_file(tmp_path, task)
-    assert path == tmp_path / f"toy__{sweep.digest([task.spec, task.code], 12)}.npz"
-    assert sweep.result_file(tmp_path, _toy_task()) == path
-    assert sweep.result_file(tmp_path, _toy_task(value=2.0)) != path
-    assert sweep.result_file(tmp_path, _toy_task(code={"toy.py": "bbbb"})) != path
-
-
 def _saved(folder, task, **arrays):
     """The task's result as run_tasks saved it, then its arrays replaced by `arrays`
     (whatever else the file holds, its metadata, is kept)."""
@@ -202,52 +146,59 @@ def _saved(folder, task, **arrays):
     return path
 
 
-def test_load_result_returns_a_saved_result_that_fits_without_its_metadata(tmp_path):
-    task = _toy_task()
-    arrays, reason = sweep.load_result(_saved(tmp_path, task), task)
-    assert reason is None and set(arrays) == {"x", "k"}
+def test_a_saved_result_is_found_by_its_spec_and_code_and_a_code_change_finds_none(tmp_path):
+    source = tmp_path / "model.py"
+    source.write_text(MODULE)
+    task = lambda value=1.0: _toy_task(value=value, code=sweep.code_digests([source]))  # noqa: E731
+    path = sweep.result_file(tmp_path, task())
+    assert path == tmp_path / f"toy__{sweep.digest([task().spec, task().code], 12)}.npz"
+    assert sweep.result_file(tmp_path, task(2.0)) != path
+    _run({0: task()}, tmp_path)
+    source.write_text("# a comment\n" + MODULE)                          # no code change
+    arrays, reason = sweep.load_result(sweep.result_file(tmp_path, task()), task())
+    assert reason is None and set(arrays) == {"x", "k"}  # the arrays, not the metadata
     assert np.array_equal(arrays["x"], [1.0, 1.0, 1.0]) and arrays["k"].dtype == np.int64
-    path = _saved(tmp_path, task, x=np.ones(3), k=np.arange(7, dtype=np.int64))  # free dimension
-    assert sweep.load_result(path, task)[1] is None
-
-
-def _arrays(**arrays):
-    return lambda path, task: _saved(path.parent, task, **arrays)
+    path = _saved(tmp_path, task(), x=np.ones(3), k=np.arange(7, dtype=np.int64))  # free dimension
+    assert sweep.load_result(path, task())[1] is None
+    source.write_text(MODULE.replace("RATE = 2", "RATE = 2.5"))          # one token
+    assert sweep.result_file(tmp_path, task()) != path
+    assert sweep.load_result(sweep.result_file(tmp_path, task()), task()) == (None, "missing")
 
 
 X, K = np.ones(3), np.arange(3)
-DTYPE, EXPECT_X, EXPECT_K = "array '{}' has dtype ", "expected float64 and (3,)", "expected int64 and (None,)"
+DTYPE, EXPECT_X, EXPECT_K = ("array '{}' has dtype ", "expected float64 and (3,)",
+                              "expected int64 and (None,)")
 
 
 @pytest.mark.parametrize("damage, reason", [
-    (lambda path, task: None, "missing"),
     (lambda path, task: path.write_bytes(b"not an npz file"), "unreadable ("),
     (lambda path, task: np.savez(path, x=X, k=K), "unreadable (KeyError"),        # no metadata
     (lambda path, task: path.write_bytes(_saved(path.parent, task).read_bytes()[:60]),
      "unreadable (BadZipFile"),                                                   # truncated
-    (_arrays(x=np.array([None, 1, 2], dtype=object), k=K), "unreadable (ValueError"),  # pickled
+    (dict(x=np.array([None, 1, 2], dtype=object), k=K), "unreadable (ValueError"),  # pickled
     (lambda path, task: _saved(path.parent, _toy_task(value=2.0)).replace(path),
      "its metadata is for other inputs"),
-    (_arrays(k=K), "array 'x' is missing"),
-    (_arrays(x=X.astype(np.float32), k=K), DTYPE.format("x") + f"float32 and shape (3,), {EXPECT_X}"),
-    (_arrays(x=K, k=K), DTYPE.format("x") + f"int64 and shape (3,), {EXPECT_X}"),
-    (_arrays(x=np.ones(4), k=K), DTYPE.format("x") + f"float64 and shape (4,), {EXPECT_X}"),
-    (_arrays(x=np.ones((3, 1)), k=K), DTYPE.format("x") + f"float64 and shape (3, 1), {EXPECT_X}"),
-    (_arrays(x=X, k=K.astype(np.int32)), DTYPE.format("k") + f"int32 and shape (3,), {EXPECT_K}"),
-    (_arrays(x=X, k=np.int64(3)), DTYPE.format("k") + f"int64 and shape (), {EXPECT_K}"),
-    (_arrays(x=np.array([1.0, np.nan, 1.0]), k=K), "array 'x' is not finite"),
-    (_arrays(x=np.array([1.0, np.inf, 1.0]), k=K), "array 'x' is not finite"),
+    (dict(k=K), "array 'x' is missing"),
+    (dict(x=X.astype(np.float32), k=K), DTYPE.format("x") + f"float32 and shape (3,), {EXPECT_X}"),
+    (dict(x=K, k=K), DTYPE.format("x") + f"int64 and shape (3,), {EXPECT_X}"),
+    (dict(x=np.ones(4), k=K), DTYPE.format("x") + f"float64 and shape (4,), {EXPECT_X}"),
+    (dict(x=np.ones((3, 1)), k=K), DTYPE.format("x") + f"float64 and shape (3, 1), {EXPECT_X}"),
+    (dict(x=X, k=K.astype(np.int32)), DTYPE.format("k") + f"int32 and shape (3,), {EXPECT_K}"),
+    (dict(x=X, k=np.int64(3)), DTYPE.format("k") + f"int64 and shape (), {EXPECT_K}"),
+    (dict(x=np.array([1.0, np.nan, 1.0]), k=K), "array 'x' is not finite"),
+    (dict(x=np.array([1.0, np.inf, 1.0]), k=K), "array 'x' is not finite"),
 ])
 def test_load_result_refuses_each_kind_of_damage_saying_why(tmp_path, damage, reason):
     task = _toy_task()
     path = sweep.result_file(tmp_path, task)
-    damage(path, task)
+    damage(path, task) if callable(damage) else _saved(tmp_path, task, **damage)
     saved, why = sweep.load_result(path, task)
     assert saved is None and why.startswith(reason), why
 
 
-def test_run_tasks_saves_each_result_as_it_arrives_then_reuses_all_but_a_damaged_one(tmp_path):
+def test_run_tasks_saves_each_run_once_as_it_arrives_then_reuses_all_but_a_damaged_one(tmp_path):
     tasks = {i: _toy_task(f"t{i}", value=float(i)) for i in range(3)}
+    tasks["also t0"] = _toy_task("t0", value=0.0)  # two keys, one run
     lines, on_disk = [], []
 
     def progress(line):  # how many results are saved when a line is printed
@@ -259,7 +210,8 @@ def test_run_tasks_saves_each_result_as_it_arrives_then_reuses_all_but_a_damaged
     assert failures == [] and computed == 3 and _computed(lines) == ["t0", "t1", "t2"]
     assert lines[0] == f"3 runs: 0 already saved, 3 to compute, in {tmp_path}"
     assert on_disk == [0, 1, 2, 3] and not list(tmp_path.glob("*.tmp"))
-    assert {i: first[i]["x"][0] for i in tasks} == {0: 0.0, 1: 1.0, 2: 2.0}
+    assert {i: first[i]["x"][0] for i in range(3)} == {0: 0.0, 1: 1.0, 2: 2.0}
+    assert first["also t0"] is first[0]
     again, _, computed, lines = _run(tasks, tmp_path)
     assert computed == 0 and lines == [f"3 runs: 3 already saved, 0 to compute, in {tmp_path}"]
     assert all(np.array_equal(again[i]["x"], first[i]["x"]) for i in tasks)
@@ -269,7 +221,7 @@ def test_run_tasks_saves_each_result_as_it_arrives_then_reuses_all_but_a_damaged
     assert lines[1].startswith("recomputing t1: unreadable"), lines
 
 
-def test_the_recomputing_line_names_the_files_changed_since_the_latest_result_of_that_spec(tmp_path):
+def test_the_recomputing_line_names_the_files_changed_since_the_latest_run_of_a_spec(tmp_path):
     def run(value, a, b):
         time.sleep(0.01)  # results saved by separate commands: later ones are newer files
         code = {"a.py": a, "b.py": b}
@@ -279,8 +231,7 @@ def test_the_recomputing_line_names_the_files_changed_since_the_latest_result_of
     assert not any(line.startswith("recomputing") for line in run(1.0, "A", "A"))
     lines = run(1.0, "B", "B")
     assert lines[0].startswith("2 runs: 0 already saved, 2 to compute")  # the header first
-    assert lines[1:3] == ["recomputing toy: a.py, b.py changed",
-                          "recomputing other: a.py, b.py changed"]
+    assert lines[1:3] == [f"recomputing {name}: a.py, b.py changed" for name in ("toy", "other")]
     lines = run(9.0, "C", "C")  # a new spec: computed silently, the old results kept
     assert not any(line.startswith("recomputing") for line in lines), lines
     assert len(list(tmp_path.glob("toy__*.npz"))) == 3
@@ -290,18 +241,11 @@ def test_the_recomputing_line_names_the_files_changed_since_the_latest_result_of
     assert lines[1:3] == ["recomputing toy: a.py changed", "recomputing other: a.py changed"]
 
 
-def test_keys_that_share_one_run_compute_it_once_and_all_get_it(tmp_path):
-    tasks = {"a": _toy_task(), "b": _toy_task(), "c": _toy_task("other")}
-    results, _, computed, lines = _run(tasks, tmp_path)
-    assert computed == 2 and _computed(lines) == ["other", "toy"]
-    assert results["a"] is results["b"] and set(results) == {"a", "b", "c"}
-
-
 def test_a_crashing_task_is_reported_and_the_runs_after_it_are_saved(tmp_path):
     tasks = {"bad": _toy_task("bad", fn=_fail_with, args=(ValueError("boom"),)), "ok": _toy_task()}
     results, failures, computed, lines = _run(tasks, tmp_path)  # one thread: "ok" runs after
-    assert set(results) == {"ok"} and computed == 1
-    assert failures == [("bad", "ValueError('boom')")] and "FAILED bad: ValueError('boom')" in lines
+    assert set(results) == {"ok"} and computed == 1 and "FAILED bad: ValueError('boom')" in lines
+    assert failures == [("bad", "ValueError('boom')")]
     assert [p.name.split("__")[0] for p in tmp_path.glob("*.npz")] == ["toy"]
 
 
@@ -321,32 +265,27 @@ def _span(seconds):
     return start, time.time()
 
 
-def _most_at_once(spans):
+def _most_at_once(ex, runs, seconds):
+    spans = list(ex.map(_span, [seconds] * runs))
     return max(sum(s <= start < e for s, e in spans) for start, _ in spans)
-
-
-def _interrupt_self():
-    os.kill(os.getpid(), signal.SIGINT)
-    time.sleep(0.2)  # a handler would run now
-    return "still running"
 
 
 @pytest.mark.slow
 def test_the_default_pool_has_a_worker_per_core_that_ignores_ctrl_c(restore_handlers):
     signal.signal(signal.SIGINT, signal.default_int_handler)  # what a worker would inherit
-    cores = os.cpu_count()
     with sweep.pool() as ex:
-        assert _most_at_once(list(ex.map(_span, [0.5] * (cores + 1)))) == cores
-        assert ex.submit(_interrupt_self).result(timeout=10) == "still running"
+        assert _most_at_once(ex, os.cpu_count() + 1, 1.0) == os.cpu_count()
+    with sweep.pool(1) as ex:
+        assert _most_at_once(ex, 2, 0.3) == 1
+        worker = ex.submit(os.getpid).result()
+        assert ex.submit(os.kill, worker, signal.SIGINT).exception(timeout=10) is None  # ignored
+        assert ex.submit(os.getpid).result(timeout=10) == worker
         assert ex.submit(signal.getsignal, signal.SIGTERM).result() == signal.SIG_DFL
         assert not {signal.SIGINT, signal.SIGTERM} & ex.submit(
             signal.pthread_sigmask, signal.SIG_BLOCK, []).result()  # neither is blocked
-    with sweep.pool(1) as ex:
-        assert _most_at_once(list(ex.map(_span, [0.3] * 2))) == 1
 
 
-def test_the_default_pool_has_at_most_one_worker_per_task_and_refuses_a_bad_count(
-        tmp_path, monkeypatch):
+def test_the_default_pool_has_a_worker_per_task_at_most_and_a_valid_count(tmp_path, monkeypatch):
     asked, real = [], sweep.pool
     monkeypatch.setattr(sweep, "pool", lambda workers=None: asked.append(workers) or real(workers))
     tasks = {i: _toy_task(f"t{i}", value=float(i)) for i in range(3)}
@@ -358,7 +297,7 @@ def test_the_default_pool_has_at_most_one_worker_per_task_and_refuses_a_bad_coun
 
 
 # --- One sweep per folder --------------------------------------------------------------
-def test_a_held_folder_is_refused_naming_it_and_the_holder(tmp_path):
+def test_a_held_folder_is_refused_naming_the_holder_and_taken_over_once_it_died(tmp_path):
     fd = os.open(tmp_path / ".sweep.lock", os.O_RDWR | os.O_CREAT)
     try:
         os.write(fd, b"4242")
@@ -367,31 +306,18 @@ def test_a_held_folder_is_refused_naming_it_and_the_holder(tmp_path):
             with sweep.lock(tmp_path, lambda s: None):
                 pass
     finally:
-        os.close(fd)
-    with sweep.lock(tmp_path, lambda s: None):  # released: taken
-        assert (tmp_path / ".sweep.lock").read_text() == str(os.getpid())
-    assert (tmp_path / ".sweep.lock").read_text() == ""
-
-
-def test_a_lock_left_by_a_dead_process_is_taken_over_and_says_so(tmp_path):
-    (tmp_path / ".sweep.lock").write_text("999999")
+        os.close(fd)  # the holder dies: the OS releases its lock, its pid stays in the file
     (tmp_path / "x.npz.123.tmp").write_bytes(b"half a file")
     (tmp_path / "keep.npz").write_bytes(b"a result")
     lines = []
     with sweep.lock(tmp_path, lines.append):
-        assert not list(tmp_path.glob("*.tmp"))
-    assert lines == [f"taking over the lock of {tmp_path} left by process 999999, which has ended"]
-    assert (tmp_path / "keep.npz").exists() and (tmp_path / ".sweep.lock").read_text() == ""
-
-
-def test_the_lock_nests_within_the_process_that_holds_it(tmp_path):
-    lines = []
-    with sweep.lock(tmp_path, lines.append):
-        with sweep.lock(tmp_path, lines.append):
-            (tmp_path / "y.tmp").write_bytes(b"")  # an inner lock does not clean up
+        assert not list(tmp_path.glob("*.tmp")) and (tmp_path / "keep.npz").exists()
+        with sweep.lock(tmp_path, lines.append):  # it nests in the process that holds it
+            (tmp_path / "y.tmp").write_bytes(b"")  # and an inner lock does not clean up
         assert (tmp_path / "y.tmp").exists()
         assert (tmp_path / ".sweep.lock").read_text() == str(os.getpid())
-    assert lines == []
+    assert lines == [f"taking over the lock of {tmp_path} left by process 4242, which has ended"]
+    assert (tmp_path / ".sweep.lock").read_text() == ""
 
 
 # --- One way to stop -------------------------------------------------------------------
@@ -403,50 +329,29 @@ def test_interrupted_names_the_signal_and_has_the_shells_exit_code(signum, code)
     assert str(sweep.Interrupted(signum)).endswith("): stopped")
 
 
-def signal_self(signum):
-    """Send `signum` to this process and give its handler a chance to run (between bytecodes)."""
-    os.kill(os.getpid(), signum)
-    for _ in range(1000):
-        pass
+def _caught_by_a_library(signum, error=None):
+    """Library code catches the stop: raises `error` instead (as an import does) or nothing."""
+    try:
+        signal.raise_signal(signum)  # its handler runs right after this call
+    except KeyboardInterrupt:
+        if error is not None:
+            raise error
 
 
 @pytest.mark.parametrize("stop, signum", [
-    (lambda: signal_self(signal.SIGINT), signal.SIGINT),
-    (lambda: signal_self(signal.SIGTERM), signal.SIGTERM),
-    (lambda: _fail_with(KeyboardInterrupt()), signal.SIGINT),  # no signal number: Ctrl-C
+    (lambda: signal.raise_signal(signal.SIGINT), signal.SIGINT),
+    (lambda: signal.raise_signal(signal.SIGTERM), signal.SIGTERM),
+    (lambda: _caught_by_a_library(signal.SIGTERM, ImportError("init failed")), signal.SIGTERM),
+    (lambda: _caught_by_a_library(signal.SIGINT), signal.SIGINT),
 ])
-def test_a_stop_inside_interruptible_raises_interrupted_with_its_signal(stop, signum,
-                                                                        restore_handlers):
+def test_a_signal_in_interruptible_raises_interrupted_and_silences_threads(stop, signum, capsys,
+                                                                          restore_handlers):
     with pytest.raises(sweep.Interrupted) as info:
         with sweep.interruptible():
             stop()
     assert info.value.signum == signum and info.value.exit_code == 128 + signum
     assert "nothing was half-written" in str(info.value)
-
-
-def test_an_error_that_a_stop_turned_into_another_exception_is_still_the_stop(restore_handlers):
-    # a KeyboardInterrupt inside a C extension's import reaches Python as ImportError
-    with pytest.raises(sweep.Interrupted) as info:
-        with sweep.interruptible():
-            try:
-                signal_self(signal.SIGTERM)
-            except KeyboardInterrupt:
-                raise ImportError("initialization failed")
-    assert info.value.exit_code == 143
-    with pytest.raises(sweep.Interrupted):  # a stop that library code swallowed
-        with sweep.interruptible():
-            with contextlib.suppress(KeyboardInterrupt):
-                signal_self(signal.SIGINT)
-    with pytest.raises(ImportError):  # without a stop, an error is that error
-        with sweep.interruptible():
-            raise ImportError("initialization failed")
-
-
-def test_after_a_stop_a_background_thread_error_prints_nothing(restore_handlers, capsys):
-    with pytest.raises(sweep.Interrupted):
-        with sweep.interruptible():
-            signal_self(signal.SIGINT)
-    worker = threading.Thread(target=lambda: 1 / 0)
+    worker = threading.Thread(target=lambda: 1 / 0)  # the process is ending: no traceback
     worker.start()
     worker.join()
     assert "Traceback" not in capsys.readouterr().err
@@ -454,45 +359,45 @@ def test_after_a_stop_a_background_thread_error_prints_nothing(restore_handlers,
         assert threading.excepthook is threading.__excepthook__
 
 
-def test_interruptible_restores_the_handlers_when_nothing_stopped_it(restore_handlers):
+def test_without_a_signal_interruptible_restores_the_handlers_and_passes_errors(restore_handlers):
     before = signal.getsignal(signal.SIGTERM)
     with sweep.interruptible():
         assert signal.getsignal(signal.SIGTERM) is not before
     assert signal.getsignal(signal.SIGTERM) is before
-
-
-def test_interruptible_passes_an_interrupted_through_unchanged(restore_handlers):
-    with pytest.raises(sweep.Interrupted, match="2 of 3 runs"):
+    with pytest.raises(ImportError):  # without a stop, an error is that error
         with sweep.interruptible():
+            raise ImportError("initialization failed")
+    with pytest.raises(sweep.Interrupted, match=r"^interrupted \(SIGTERM\): 2 of 3 runs$"):
+        with sweep.interruptible():  # an Interrupted passes unchanged
             raise sweep.Interrupted(signal.SIGTERM, "2 of 3 runs")
+    with pytest.raises(sweep.Interrupted) as info:
+        with sweep.interruptible():  # a KeyboardInterrupt without a signal number: Ctrl-C
+            raise KeyboardInterrupt
+    assert info.value.signum == signal.SIGINT and info.value.exit_code == 130
 
 
-def test_a_stop_during_run_tasks_keeps_its_signal_and_names_how_many_runs_are_saved(
-        tmp_path, restore_handlers):
-    tasks = {0: _toy_task("t0"), 1: _toy_task("t1", fn=_fail_with, args=(KeyboardInterrupt(15), 0.2))}
+def test_a_stop_cancels_the_waiting_runs_and_counts_the_saved_ones(tmp_path, restore_handlers):
+    ran = tmp_path / "t2 ran"
+    tasks = {0: _toy_task("t0"), 1: _toy_task("t1", args=(3, 1.0, 0.5)),
+             2: _toy_task("t2", fn=Path.touch, args=(ran,))}
     with concurrent.futures.ThreadPoolExecutor(1) as ex:
         with pytest.raises(sweep.Interrupted) as info:
-            with sweep.interruptible():
-                sweep.run_tasks(tasks, tmp_path, ex, progress=lambda s: None)
+            with sweep.interruptible():  # a stop once t0 is saved, while t1 runs and t2 waits
+                sweep.run_tasks(tasks, tmp_path, ex, progress=lambda line: line.startswith(
+                    "[1/3]") and _fail_with(KeyboardInterrupt(signal.SIGTERM)))
         assert ex.submit(int, "7").result() == 7  # a caller's executor is not shut down
-    assert info.value.signum == signal.SIGTERM and info.value.exit_code == 143
-    assert f"1 of 2 runs are saved in {tmp_path}; run the same command again" in str(info.value)
+    assert info.value.signum == signal.SIGTERM and info.value.exit_code == 143 and not ran.exists()
+    assert f"1 of 3 runs are saved in {tmp_path}; run the same command again" in str(info.value)
 
 
-CHILD = '''
-import os, signal, sys, time
+CHILD = '''import os, signal, sys, time
 from pathlib import Path
 from experiment import sweep
-
-
-def hold(folder, kind):
-    """A long run that first leaves its pid in `folder`; a "deaf" one ignores SIGTERM."""
+def hold(folder, kind):  # a long run that first leaves its pid; a "deaf" one ignores SIGTERM
     if kind == "deaf":
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
     Path(folder, f"{kind}.{os.getpid()}").touch()
     time.sleep(60)
-
-
 if __name__ == "__main__":
     mode, folder = sys.argv[1], Path(sys.argv[2])
     if mode == "orphan":  # a busy pool worker when this process is killed
@@ -512,24 +417,20 @@ if __name__ == "__main__":
             time.sleep(60)
         sys.exit(stop.exit_code)
 '''
-LINUX = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
-                           reason="tells a dead (zombie) process from a live one by Linux's /proc")
+LINUX = pytest.mark.skipif(sys.platform != "linux", reason="reads processes from Linux's /proc")
 
 
-@pytest.fixture
-def child(tmp_path):
-    """start(mode) runs CHILD, a small sweep, in its own session; all of it is killed after."""
-    (tmp_path / "child.py").write_text(CHILD)
-    procs = []
-
-    def start(mode):
-        procs.append(subprocess.Popen(
-            [sys.executable, str(tmp_path / "child.py"), mode, str(tmp_path)], text=True,
-            env={**os.environ, "PYTHONPATH": str(REPO)}, start_new_session=True,
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
-        return procs[-1]
-    yield start
-    for proc in procs:
+@contextlib.contextmanager
+def _child(folder, mode):
+    """CHILD, a small sweep, in its own session, all of which is killed at the end."""
+    (folder / "child.py").write_text(CHILD)
+    proc = subprocess.Popen([sys.executable, str(folder / "child.py"), mode, str(folder)],
+                            env=dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1])),
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
@@ -557,46 +458,49 @@ def _pids(folder, kind="*"):
 
 @LINUX
 @pytest.mark.slow
-def test_a_pool_worker_exits_within_seconds_after_its_parent_is_killed(child, tmp_path):
-    proc = child("orphan")
-    assert _wait_for(lambda: _pids(tmp_path, "busy"), 20), "the worker did not start"
-    proc.kill()  # SIGKILL: no handler runs in the parent
-    proc.wait(timeout=5)
-    (worker,) = _pids(tmp_path, "busy")
-    assert _wait_for(lambda: not _alive(worker), 5), "a worker outlived its killed parent by 5 s"
+def test_a_pool_worker_exits_within_seconds_after_its_parent_is_killed(tmp_path):
+    with _child(tmp_path, "orphan") as proc:
+        assert _wait_for(lambda: _pids(tmp_path, "busy"), 20), "the worker did not start"
+        proc.kill()  # SIGKILL: no handler runs in the parent
+        proc.wait(timeout=5)
+        (worker,) = _pids(tmp_path, "busy")
+        assert _wait_for(lambda: not _alive(worker), 5), "a worker outlived its killed parent"
 
 
 @LINUX
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_stop_ends_the_running_workers_even_one_deaf_to_sigterm(child, tmp_path, signum):
-    proc = child("sweep")
-    assert _wait_for(lambda: len(_pids(tmp_path)) == 2, 20), "the workers did not start"
-    begin, workers = time.monotonic(), _pids(tmp_path)
-    proc.send_signal(signum)  # to the parent only: it must end its workers itself
-    _, err = proc.communicate(timeout=15)
-    assert time.monotonic() - begin < 10 and not [pid for pid in workers if _alive(pid)]
+def test_a_stop_ends_the_running_workers_even_one_deaf_to_sigterm(tmp_path, signum):
+    with _child(tmp_path, "sweep") as proc:
+        assert _wait_for(lambda: len(_pids(tmp_path)) == 2, 20), "the workers did not start"
+        (plain,), (deaf,) = _pids(tmp_path, "plain"), _pids(tmp_path, "deaf")
+        begin = time.monotonic()
+        proc.send_signal(signum)  # to the parent only: it must end its workers itself
+        assert _wait_for(lambda: not _alive(plain), 2), "a worker was not ended at once"
+        _, err = proc.communicate(timeout=15)
+        assert time.monotonic() - begin < 10 and not _alive(deaf)  # SIGKILL after a wait
     assert proc.returncode == 128 + signum and "Traceback" not in err, err
     assert err == (f"interrupted ({signal.Signals(signum).name}): 0 of 3 runs are saved in "
                    f"{tmp_path}; run the same command again to resume\n")
-    assert _pids(tmp_path, "plain") and _pids(tmp_path, "deaf") and not _pids(tmp_path, "pending")
+    assert not _pids(tmp_path, "pending")  # cancelled before it started
 
 
 @LINUX
 @pytest.mark.slow
-def test_a_second_signal_exits_at_once_with_its_code(child, tmp_path):
-    proc = child("twice")
-    assert _wait_for(lambda: (tmp_path / "ready").exists(), 20)
-    proc.send_signal(signal.SIGINT)
-    assert _wait_for(lambda: (tmp_path / "stopped").exists(), 10)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=5)
-    assert proc.returncode == 143 and err.startswith("interrupted (SIGINT)") and err.count("\n") == 1
+def test_a_second_signal_exits_at_once_with_its_code(tmp_path):
+    with _child(tmp_path, "twice") as proc:
+        assert _wait_for(lambda: (tmp_path / "ready").exists(), 20)
+        proc.send_signal(signal.SIGINT)
+        assert _wait_for(lambda: (tmp_path / "stopped").exists(), 10)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=5)
+    assert proc.returncode == 143 and err.startswith("interrupted (SIGINT)"), err
+    assert err.count("\n") == 1  # the first stop's line only
 
 
 # --- Argument checks: the type, and the message names the argument and the value given --
-AB, INT, REAL, CHOICE, NAMES, SEEDS = ("a", "b"), sweep.check_int, sweep.check_real, \
-    sweep.check_choice, sweep.check_names, sweep.check_seeds
+AB, INT, REAL, CHOICE, NAMES, SEEDS, WRITABLE = ("a", "b"), sweep.check_int, sweep.check_real, \
+    sweep.check_choice, sweep.check_names, sweep.check_seeds, sweep.check_writable
 
 
 @pytest.mark.parametrize("check, args, error, given", [
@@ -604,17 +508,15 @@ AB, INT, REAL, CHOICE, NAMES, SEEDS = ("a", "b"), sweep.check_int, sweep.check_r
     (INT, (np.bool_(True), 0), TypeError, repr(np.bool_(True))), (INT, ("3", 0), TypeError, "'3'"),
     (INT, (0, 1), ValueError, "0"), (INT, (-1, 0), ValueError, "-1"),
     (REAL, (True,), TypeError, "True"), (REAL, ("1",), TypeError, "'1'"),
-    (REAL, (float("nan"),), TypeError, "nan"), (REAL, (float("inf"),), TypeError, "inf"),
+    (REAL, (np.nan,), TypeError, "nan"), (REAL, (np.inf,), TypeError, "inf"),
     (CHOICE, ("c", AB), ValueError, "'c'"), (CHOICE, (1, AB), ValueError, "1"),
     (NAMES, ("a", AB), TypeError, "'a'"), (NAMES, ({"a"}, AB), TypeError, "{'a'}"),
     (NAMES, (["c"], AB), ValueError, "'c'"), (NAMES, ([], AB), ValueError, "[]"),
-    (NAMES, (["a", "a"], AB), ValueError, "['a', 'a']"),
-    (SEEDS, (0,), ValueError, "0"), (SEEDS, (2.0,), TypeError, "2.0 (float)"),
-    (SEEDS, (True,), TypeError, "True"), (SEEDS, ([0, -1],), ValueError, "-1"),
-    (SEEDS, ([0, 0],), ValueError, "[0, 0]"), (SEEDS, ([],), ValueError, "[]"),
-    (SEEDS, ([0.0],), TypeError, "0.0"),
-    (sweep.check_writable, (None,), TypeError, "NoneType"),  # the type only (see the report)
-    (sweep.check_writable, (3,), TypeError, "int"),
+    (NAMES, (["a", "a"], AB), ValueError, "['a', 'a']"), (SEEDS, (0,), ValueError, "0"),
+    (SEEDS, (2.0,), TypeError, "2.0 (float)"), (SEEDS, (True,), TypeError, "True"),
+    (SEEDS, ([0, -1],), ValueError, "-1"), (SEEDS, ([0, 0],), ValueError, "[0, 0]"),
+    (SEEDS, ([],), ValueError, "[]"), (SEEDS, ([0.0],), TypeError, "0.0"),
+    (WRITABLE, (None,), TypeError, "None"), (WRITABLE, (3,), TypeError, "3"),
 ])
 def test_checks_refuse_bad_values_naming_the_argument_and_the_value(check, args, error, given):
     with pytest.raises(error, match=rf"\bcount\b.*{re.escape(given)}"):
@@ -650,9 +552,9 @@ def test_check_sweep_args_returns_the_folders_and_refuses_a_bad_executor_or_prog
     assert results.is_dir() and figures.is_dir()                   # made before any work
     with concurrent.futures.ThreadPoolExecutor(1) as ex:
         assert sweep.check_sweep_args(ex, print, results, None) == (results, results)
-    for args, name, given in [(("pool", print, results, None), "executor", "str"),
+    for args, name, given in [(("pool", print, results, None), "executor", "'pool'"),
                               ((None, "print", results, None), "progress", "'print'"),
-                              ((None, print, None, None), "results_dir", "NoneType"),
-                              ((None, print, results, 3), "figures_dir", "int")]:
+                              ((None, print, None, None), "results_dir", "None"),
+                              ((None, print, results, 3), "figures_dir", "3")]:
         with pytest.raises(TypeError, match=rf"\b{name}\b.*got {given}"):
             sweep.check_sweep_args(*args)
