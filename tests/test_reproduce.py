@@ -19,15 +19,18 @@ import pytest
 import reproduce
 from experiment import experts, figure3, figures, runs, stats, studies
 
+
 REPO = Path(__file__).resolve().parent.parent
 TINY_JOB = ["--settings", "pendulum-length", "--methods", "random", "--seeds", "1",
             "--episodes", "3", "--workers", "1"]
+
 
 @pytest.fixture
 def no_experts(monkeypatch):
     """Fail the test if any expert is loaded or trained."""
     monkeypatch.setattr(experts, "ensure_experts", lambda *a, **k: pytest.fail("experts before checks"))
     monkeypatch.setattr(experts, "train_expert", lambda *a, **k: pytest.fail("expert trained"))
+
 
 def usage_error(argv, capsys):
     """The stderr of `reproduce.main(argv)`, which must exit with status 2 (a usage error)."""
@@ -36,6 +39,7 @@ def usage_error(argv, capsys):
     err = capsys.readouterr().err
     assert info.value.code == 2 and err.startswith("usage: reproduce.py") and "Traceback" not in err
     return err
+
 
 # --- Each option reaches its job, and each job writes where it should ----------------------
 @pytest.mark.parametrize("argv, named", [
@@ -57,6 +61,7 @@ def test_a_bad_option_is_a_usage_error_naming_the_option_and_the_value(argv, nam
         [] if "--results-dir" in argv else ["--results-dir", str(tmp_path)])
     assert re.search(named, usage_error(argv, capsys))
 
+
 @pytest.fixture
 def jobs(monkeypatch):
     """Every job and the expert loading recorded as (name, args, kwargs), none of them run."""
@@ -70,6 +75,7 @@ def jobs(monkeypatch):
                          (studies, "format_targets"), (stats, "format_experts")]:
         monkeypatch.setattr(module, name, lambda result, name=name: f"{name} of {result}")
     return calls
+
 
 EVERY = list(experts.SETTINGS)
 SMALL = ["--seeds", "2", "--episodes", "20", "--final-window", "5", "--settings", "pendulum-mass",
@@ -97,6 +103,7 @@ JOBS = [  # argv, the job and its positional arguments, its config's (episodes, 
 TABLES = {"run_experiment": "format_verdict", "run_sensitivity": "format_sensitivity",
           "run_targets": "format_targets", None: "format_experts"}
 
+
 @pytest.mark.parametrize("argv, job, args, windows, loaded", JOBS)
 def test_each_job_receives_what_its_options_say(argv, job, args, windows, loaded, jobs, tmp_path,
                                                 capsys):
@@ -121,6 +128,7 @@ def test_each_job_receives_what_its_options_say(argv, job, args, windows, loaded
         assert got == args and (kwargs["results_dir"], kwargs["figures_dir"], kwargs["workers"]) == (
             out, figs, workers)
 
+
 def test_only_the_full_default_jobs_write_the_committed_figures():
     results, figs, paths = figure3.RESULTS_DIR, figure3.FIGURES_DIR, reproduce.paths
     everything, cells = (EVERY, list(runs.RUN_KINDS)), (EVERY, list(studies.SENSITIVITY))
@@ -137,6 +145,7 @@ def test_only_the_full_default_jobs_write_the_committed_figures():
     assert paths("figure3", 1, 30, ["pendulum-length"], ["random"], figures_dir="f")[1] == Path("f")
     assert paths("figure3", 10, 300, *everything, results_dir="r") == (Path("r"), figs)
 
+
 def test_a_small_run_writes_its_own_folder_and_leaves_the_committed_figures_alone(
         tmp_path, monkeypatch, capsys):
     plots = []
@@ -149,6 +158,7 @@ def test_a_small_run_writes_its_own_folder_and_leaves_the_committed_figures_alon
     assert str(custom / "summary.json") in capsys.readouterr().out
     config = json.loads((custom / "summary.json").read_text())["config"]
     assert (config["episodes"], config["final_window"], config["moving_window"]) == (3, 3, 3)
+
 
 # --- Every check before any work -------------------------------------------------------------
 def test_a_busy_results_dir_is_refused_naming_its_holder_before_experts_are_trained(
@@ -164,6 +174,7 @@ def test_a_busy_results_dir_is_refused_naming_its_holder_before_experts_are_trai
     err = capsys.readouterr().err
     assert code == 1 and "process 4242" in err and str(tmp_path) in err
 
+
 def test_a_damaged_demonstration_file_is_a_usage_error_naming_it_and_the_remedy(
         tmp_path, monkeypatch, capsys):  # which damages are caught: test_experts.py
     shutil.copytree(REPO / "data", tmp_path / "data")
@@ -177,6 +188,7 @@ def test_a_damaged_demonstration_file_is_a_usage_error_naming_it_and_the_remedy(
     assert str(path) in err and "--regenerate-experts" in err
     assert not list((tmp_path / "r").glob("*.npz"))
 
+
 # --- Real processes: a copy of the repository, so that edits elsewhere change nothing here -
 def copy_repository(folder):
     """The script, the root modules, experiment/ and data/ of this repository in `folder`."""
@@ -187,15 +199,19 @@ def copy_repository(folder):
         shutil.copytree(REPO / sub, folder / sub, ignore=shutil.ignore_patterns("__pycache__"))
     return folder
 
+
 @pytest.fixture(scope="module")
 def copy(tmp_path_factory):
     return copy_repository(tmp_path_factory.mktemp("repo"))
 
+
 def command(copy, results, *options):
     return [sys.executable, "-u", str(copy / "reproduce.py"), *options, "--results-dir", str(results)]
 
+
 def env_of(copy):
     return {**os.environ, "PYTHONPATH": str(copy), "MPLBACKEND": "Agg"}
+
 
 def test_the_script_is_imported_by_no_module_and_loads_each_project_module_once():
     done = subprocess.run([sys.executable, "-X", "importtime", str(REPO / "reproduce.py"), "--help"],
@@ -207,6 +223,7 @@ def test_the_script_is_imported_by_no_module_and_loads_each_project_module_once(
     project = [name.rsplit(".", 1)[-1] for name in loaded if name.split(".")[0] in ours | {"experiment"}]
     assert "reproduce" not in project  # the script runs as __main__ only
     assert {"runs", "figure3", "smmotil"} <= set(project) and len(project) == len(set(project)), project
+
 
 @pytest.mark.slow
 def test_a_rerun_redoes_only_the_runs_whose_code_changed_and_names_the_file(tmp_path):
@@ -244,6 +261,7 @@ def test_a_rerun_redoes_only_the_runs_whose_code_changed_and_names_the_file(tmp_
     assert "finished in" in out and "2 runs: 2 already saved, 0 to compute" in out  # in no run's key
     assert again == edited
 
+
 def group_members(pgid):
     """PIDs of live (non-zombie) processes in process group `pgid` (Linux /proc)."""
     members = []
@@ -253,11 +271,13 @@ def group_members(pgid):
             members += [int(stat.parent.name)] * (state != b"Z" and int(group) == pgid)
     return members
 
+
 def wait_until(condition, seconds, what):
     deadline = time.monotonic() + seconds
     while not condition():
         assert time.monotonic() < deadline, what
         time.sleep(0.005)
+
 
 def start(cmd, env, until):
     """Start `cmd` in its own session; return once `until(proc)` holds (within 30 s)."""
@@ -266,12 +286,15 @@ def start(cmd, env, until):
     wait_until(lambda: proc.poll() is None and until(proc), 30, "it did not start")
     return proc
 
+
 def printed(text):
     """An `until` for `start`: stdout has a line containing `text`."""
     return lambda proc: text in (proc.stdout.readline() or pytest.fail(proc.stderr.read()))
 
+
 def importing(proc):  # reproduce.py is importing its modules once numpy is mapped
     return "_multiarray_umath" in Path(f"/proc/{proc.pid}/maps").read_text()
+
 
 def stopped(proc, seconds=20):
     """(return code, stderr) of a signalled process, killed if it outlives `seconds`."""
@@ -283,14 +306,17 @@ def stopped(proc, seconds=20):
             proc.communicate()
     return proc.returncode, err
 
+
 def assert_one_line(code, err, signum):
     assert "Traceback" not in err and code == 128 + signum, (code, err)
     assert err.count("\n") == 1 and err.startswith(f"interrupted ({signal.Signals(signum).name})"), err
+
 
 LINUX = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
                            reason="the signal tests read processes from Linux's /proc")
 CLOSING_JOB = ["--settings", "pendulum-length", "--methods", "random", "--seeds",
                "2", "--episodes", "30", "--workers", "2"]
+
 
 @pytest.fixture(scope="module")
 def saved_sweep(copy, tmp_path_factory):
@@ -300,6 +326,7 @@ def saved_sweep(copy, tmp_path_factory):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     return results
+
 
 @LINUX
 @pytest.mark.slow
@@ -320,6 +347,7 @@ def test_a_signal_while_the_command_imports_or_closes_exits_with_one_line(
     if phase == "closing":
         assert "nothing was half-written" in err and not list(saved_sweep.glob("*.tmp"))
         json.loads((saved_sweep / "summary.json").read_text())  # whole, old or new
+
 
 @LINUX
 @pytest.mark.slow

@@ -17,8 +17,10 @@ import envs
 import smmotil
 from experiment import experts, figure3, figures, runs, sweep
 
+
 TINY = runs.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
 SETS = {s: experts.random_expert_set(s, steps=60) for s in ("pendulum-length", "cartpole-length")}
+
 
 class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
     """Any Executor works; this one also records which runs it is asked to compute."""
@@ -32,8 +34,10 @@ class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
         self.submitted.append((spec["group"], spec["method"], spec["seed"]))
         return super().submit(fn, *args, **kwargs)
 
+
 def quiet(line):
     pass
+
 
 @pytest.fixture(autouse=True)
 def plots(monkeypatch):
@@ -41,6 +45,7 @@ def plots(monkeypatch):
     calls = []
     monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: calls.append(folder))
     return calls
+
 
 def sweep_of(folder, executor="threads", methods=("scotil", "smmotil", "random"), config=TINY,
              seeds=2, progress=quiet, expert_sets=SETS):
@@ -52,9 +57,11 @@ def sweep_of(folder, executor="threads", methods=("scotil", "smmotil", "random")
                                   results_dir=folder, config=config, expert_sets=expert_sets,
                                   progress=progress)
 
+
 def raises_naming(error, name, shown):
     """pytest.raises(error) whose message names the argument `name` and the value `shown`."""
     return pytest.raises(error, match=rf"\b{re.escape(name)}\b.*{re.escape(shown)}")
+
 
 # --- The sweep: every run saved, the summary written, runs reused or recomputed ---------
 def test_a_tiny_experiment_saves_every_run_and_summarises_smmotil_minus_scotil(tmp_path, plots):
@@ -84,6 +91,7 @@ def test_a_tiny_experiment_saves_every_run_and_summarises_smmotil_minus_scotil(t
         assert means["smmotil"] != means["scotil"]  # so that the sign is seen
         assert test["difference"] == pytest.approx(means["smmotil"] - means["scotil"], rel=1e-12)
 
+
 def test_run_task_saves_the_arrays_make_task_declares_and_the_greedy_episodes_of_the_agent(tmp_path):
     tasks = {method: runs.make_task(group, method, 0, TINY, SETS.get(group)) for group, method in (
         ("pendulum-length", "smmotil"), ("Pendulum", "constant"), ("Pendulum", "random"))}
@@ -99,6 +107,7 @@ def test_run_task_saves_the_arrays_make_task_declares_and_the_greedy_episodes_of
     assert saved["smmotil"]["greedy_lengths"].tolist() == [len(e) for e in episodes] == [200] * 3
     assert np.array_equal(saved["smmotil"]["greedy_states"], np.concatenate(episodes))
 
+
 def rewrite(change):
     """A damage: `change` applied to a saved run's arrays (the other damages: test_sweep.py)."""
     def damage(path):
@@ -107,6 +116,7 @@ def rewrite(change):
         change(arrays)
         np.savez(path, **arrays)
     return damage
+
 
 @pytest.mark.parametrize("damage, reason", [
     (Path.unlink, None),  # missing: recomputed, with no reason to give
@@ -133,6 +143,7 @@ def test_a_rerun_reuses_the_saved_runs_and_recomputes_a_missing_or_damaged_one_s
     with np.load(path) as f:
         assert f["return"].dtype == np.float64 and np.all(np.isfinite(f["return"]))
 
+
 @pytest.mark.parametrize("config, other_demos, recomputed", [
     ({"episodes": 4}, False, {("pendulum-length", "scotil", 0), ("Pendulum", "random", 0)}),
     ({}, True, {("pendulum-length", "scotil", 0)}),  # the controls read no demonstrations
@@ -153,9 +164,11 @@ def test_a_rerun_recomputes_exactly_the_runs_whose_inputs_changed_and_keeps_the_
         sweep_of(tmp_path, ex, methods=("scotil", "random"), seeds=1)
     assert ex.submitted == []
 
+
 def test_serial_and_pooled_sweeps_give_the_same_summary(tmp_path):
     pooled = sweep_of(tmp_path / "pooled", None)  # the default process pool
     assert pooled["settings"] == sweep_of(tmp_path / "threads")["settings"]
+
 
 def test_a_crashing_run_is_reported_and_does_not_lose_the_others(tmp_path, monkeypatch):
     def crash(spec, demonstrations=None):
@@ -171,6 +184,7 @@ def test_a_crashing_run_is_reported_and_does_not_lose_the_others(tmp_path, monke
     assert summary["failures"][0][:3] == ["Pendulum", "random", 1] and "boom" in summary["failures"][0][3]
     assert summary["settings"]["pendulum-length"]["methods"]["random"]["n_seeds"] == 1
 
+
 @pytest.mark.slow
 def test_the_summary_only_fields_change_the_summary_and_no_run(tmp_path):
     config = dataclasses.replace(TINY, episodes=6, final_window=3, moving_window=3)
@@ -181,6 +195,7 @@ def test_the_summary_only_fields_change_the_summary_and_no_run(tmp_path):
             other = sweep_of(tmp_path, ex, config=dataclasses.replace(config, **{field: value}), seeds=3)
         assert ex.submitted == [] and other["settings"] != base["settings"], field
     assert sweep_of(tmp_path, config=config, seeds=3)["settings"] == base["settings"]
+
 
 # --- What each run reads: the spec, and so the cache key, follows exactly those fields --
 PENDULUM_RUNS = {"scotil": "pendulum-length", "smmotil": "pendulum-length",
@@ -198,6 +213,7 @@ READERS = {  # field: (a value other than the default, the run kinds whose spec 
     "confidence": (0.9, set()), "dqn": (dq.DQNConfig(lr=2e-3), ALL - RANDOM),
 }
 
+
 def keys(config, kinds):
     """Per run kind: its spec as canonical JSON and the file its result is saved to."""
     out = {}
@@ -208,8 +224,10 @@ def keys(config, kinds):
                        sweep.result_file("r", task))
     return out
 
+
 def test_every_config_field_is_listed_with_the_runs_that_read_it():
     assert set(READERS) == {f.name for f in dataclasses.fields(runs.ExperimentConfig)}
+
 
 @pytest.mark.parametrize("field", list(READERS))
 def test_a_field_changes_the_spec_and_cache_key_of_exactly_the_runs_that_read_it(field):
@@ -223,6 +241,7 @@ def test_a_field_changes_the_spec_and_cache_key_of_exactly_the_runs_that_read_it
         assert {m for m in kinds if before[m][0] != after[m][0]} == expected, env_name
         assert {m for m in kinds if before[m][1] != after[m][1]} == expected, env_name
 
+
 @pytest.mark.parametrize("a, b", [
     (runs.ExperimentConfig(reward_alpha=1), runs.ExperimentConfig(reward_alpha=1.0)),
     (runs.ExperimentConfig(dqn=dq.DQNConfig(lr=0.001)), runs.ExperimentConfig(dqn=dq.DQNConfig(lr=1e-3))),
@@ -234,6 +253,7 @@ def test_a_field_changes_the_spec_and_cache_key_of_exactly_the_runs_that_read_it
 def test_configs_equal_in_what_the_runs_read_have_one_cache_key(a, b):
     assert keys(a, PENDULUM_RUNS) == keys(b, PENDULUM_RUNS)
 
+
 def test_a_run_is_keyed_by_its_seed_group_and_demonstrations():
     demos = SETS["pendulum-length"]
     files = {sweep.result_file("r", runs.make_task(group, "scotil", seed, TINY, d)) for group, seed, d in [
@@ -241,6 +261,7 @@ def test_a_run_is_keyed_by_its_seed_group_and_demonstrations():
         ("pendulum-mass", 0, dataclasses.replace(demos, setting="pendulum-mass")),
         ("pendulum-length", 0, experts.random_expert_set("pendulum-length", 10, 1))]}
     assert len(files) == 4
+
 
 @pytest.mark.parametrize("method", runs.RUN_KINDS)
 def test_a_runs_key_carries_the_code_digest_of_each_file_it_executes_and_no_other(method):
@@ -250,14 +271,17 @@ def test_a_runs_key_carries_the_code_digest_of_each_file_it_executes_and_no_othe
         Path(m.__file__).resolve() for m in modules)
     assert task.code == sweep.code_digests(runs.code_files(method))
 
+
 # --- Every choice reaches its run: what the run computes changes with it, and only with it
 def history(config, method, group):  # what the run computes
     demos = SETS.get(group) if method in runs.METHODS else None
     return runs.run(runs.run_spec(group, method, 0, config, demos), demos and demos.states)[0]
 
+
 def same(a, b):
     return a.keys() == b.keys() and all(
         np.shape(a[k]) == np.shape(b[k]) and np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+
 
 CHANGES = {  # field: (a value other than the base's, the run kinds whose output must change)
     "episodes": (2, ALL), "n_directions": (2, OT), "reward_alpha": (2.0, OT), "reward_beta": (0.2, OT),
@@ -267,6 +291,7 @@ CHANGES = {  # field: (a value other than the base's, the run kinds whose output
     "constant_reward": (0.9, {"constant", "true_reward_matched"}),
     "dqn": (dq.DQNConfig(learning_starts=20, batch_size=8, lr=0.05), ALL - RANDOM),
 }
+
 
 @pytest.mark.parametrize("field", list(CHANGES))
 def test_a_config_choice_changes_what_its_runs_compute_and_nothing_else(field):
@@ -279,6 +304,7 @@ def test_a_config_choice_changes_what_its_runs_compute_and_nothing_else(field):
         a, b = history(base, method, group), history(changed, method, group)
         assert same(a, history(base, method, group)), method  # left alone: the same
         assert same(a, b) == (method not in kinds), (field, method)
+
 
 @pytest.mark.parametrize("version", envs.PENDULUM_VERSIONS)
 def test_the_pendulum_version_reaches_the_env_that_every_pendulum_run_steps(version):
@@ -295,6 +321,7 @@ def test_the_pendulum_version_reaches_the_env_that_every_pendulum_run_steps(vers
              for v in envs.PENDULUM_VERSIONS}
     assert not same(runs.run(short["v0"])[0], runs.run(short["v1"])[0])
 
+
 # --- One run -------------------------------------------------------------------------------
 @pytest.mark.parametrize("play", [
     lambda seed: runs.imitate("smmotil", "cartpole-length", seed, TINY, SETS["cartpole-length"])[0],
@@ -304,6 +331,7 @@ def test_a_run_is_the_same_bit_for_bit_from_the_same_seed_and_differs_from_anoth
     a, b, c = play(3), play(3), play(4)
     assert same(a, b) and a["length"].shape == (3,)
     assert not np.array_equal(a["return"], c["return"])
+
 
 @pytest.mark.parametrize("method", runs.METHODS)
 def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method):
@@ -317,6 +345,7 @@ def test_rewards_in_replay_are_imitation_rewards_not_environment_rewards(method)
     # replay holds float32 (DQNConfig.dtype); the history sums the float64 rewards
     assert np.isclose(stored.sum(dtype=np.float64), history["imitation_return"].sum(), rtol=1e-6)
 
+
 def test_matched_true_reward_control_on_cartpole_is_the_constant_control_exactly():
     config = dataclasses.replace(TINY, episodes=4, constant_reward=0.6,
                                  dqn=dq.DQNConfig(learning_starts=40))
@@ -326,9 +355,11 @@ def test_matched_true_reward_control_on_cartpole_is_the_constant_control_exactly
     assert np.array_equal(matched["loss"], constant["loss"], equal_nan=True)
     assert not np.array_equal(matched["loss"], unscaled["loss"], equal_nan=True)
 
+
 # --- Checks before any work: a clear error naming the argument and the value given ---------
 CARTPOLE_5 = experts.random_expert_set("cartpole-length", 5)
 PENDULUM_5 = experts.random_expert_set("pendulum-length", 5)
+
 
 @pytest.mark.parametrize("name, value, error, shown", [
     ("settings", ["pendulum-size"], ValueError, "'pendulum-size'"),
@@ -359,6 +390,7 @@ def test_run_experiment_refuses_bad_arguments_before_any_run(tmp_path, monkeypat
         figure3.run_experiment(**args)
     assert not list(tmp_path.glob("*.npz")) and not (tmp_path / "summary.json").exists()
 
+
 def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, monkeypatch):
     monkeypatch.setattr(experts, "ensure_experts", lambda *a, **k: pytest.fail("experts trained"))
     fd = os.open(tmp_path / ".sweep.lock", os.O_RDWR | os.O_CREAT)
@@ -368,6 +400,7 @@ def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, monk
             sweep_of(tmp_path, methods=["scotil"], expert_sets=None)
     finally:
         os.close(fd)
+
 
 @pytest.mark.parametrize("field, value, error", [
     ("scotil_exact_pool", "no", TypeError), ("scotil_exact_pool", 1, TypeError),
@@ -385,11 +418,13 @@ def test_experiment_config_refuses_a_bad_field_naming_it_and_the_value(field, va
     with raises_naming(error, field, "dict" if isinstance(value, dict) else repr(value)):
         runs.ExperimentConfig(**{field: value})
 
+
 def test_experiment_config_accepts_its_edge_values():
     c = runs.ExperimentConfig(episodes=1, final_window=1, moving_window=1, reward_beta=0.0,
                               confidence=0.5, bootstrap_samples=1)
     assert c.dqn_config(5).seed == 5 and c.dqn_config(5, lr=0.5).lr == 0.5
     assert runs.ExperimentConfig(dqn=dq.DQNConfig(lr=0.5)).dqn_config(1).lr == 0.5
+
 
 @pytest.mark.parametrize("fn, args, error, name, shown", [
     (runs.imitate, ("gail", "pendulum-length", 0, TINY, PENDULUM_5), ValueError, "method", "'gail'"),
@@ -404,6 +439,7 @@ def test_experiment_config_accepts_its_edge_values():
 def test_the_run_functions_refuse_bad_arguments_naming_them(fn, args, error, name, shown):
     with raises_naming(error, name, shown):
         fn(*args)
+
 
 @pytest.mark.slow
 def test_a_dask_cluster_gives_the_local_pools_results_bit_for_bit(tmp_path):
