@@ -36,8 +36,6 @@ def _load():
 
 
 sm = _load()  # every test calls sm.<function>: a missing one fails there, naming it
-
-
 _rng = np.random.default_rng
 
 
@@ -78,13 +76,11 @@ def _grid(u, xs, lam, part, cells):
 
 
 def _problem(seed, n=40, m=40, d=3, K=25):
-    rng = _rng(seed)
-    return rng.normal(size=(n, d)), rng.normal(0.5, 1.5, size=(m, d)), _theta(rng, K, d)
+    return (rng := _rng(seed)).normal(size=(n, d)), rng.normal(0.5, 1.5, size=(m, d)), _theta(rng, K, d)
 
 
 def _smm_problem(seed, lengths, n=None, d=3, K=20):
-    rng = _rng(seed)
-    n = lengths[0] if n is None else n
+    rng, n = _rng(seed), lengths[0] if n is None else n
     experts = [rng.normal(0.3 * p, 1.0 + 0.1 * p, size=(T, d)) for p, T in enumerate(lengths)]
     return rng.normal(size=(n, d)), experts, _theta(rng, K, d)
 
@@ -117,21 +113,39 @@ def test_eq1_rng_takes_what_default_rng_takes_and_a_seed_gives_the_same_numbers(
     assert abs(sm.sample_directions(1, 1, 0)[0, 0]) == 1.0  # the smallest sizes, K = d = 1
 
 
-def test_eq1_magnitude_bound_max_abs_is_inclusive_and_scaled_by_sqrt_d_for_states_only():
+@pytest.mark.parametrize("name, call", [  # the functions that take states, and the argument they name
+    ("agent", lambda s: sm.sliced_w2_squared(s, np.zeros((2, 4)), np.eye(4))),
+    ("expert", lambda s: sm.sliced_w2_costs(np.zeros((2, 4)), s, np.eye(4))),
+    ("experts[0]", lambda s: sm.barycenter_w2_costs(np.zeros((2, 4)), [s], np.eye(4))),
+    ("measures[1]", lambda s: sm.sliced_mw2_squared([np.zeros((2, 4)), s], np.eye(4))),
+    ("demonstrations[0]", lambda s: sm.Standardizer.fit([s]).std),
+])
+def test_eq1_magnitude_bound_max_abs_is_inclusive_and_scaled_by_sqrt_d_for_states_only(name, call):
     assert sm.MAX_ABS == 1e150
-    half = sm.MAX_ABS / 2  # entries of 4-d states: max |entry| · √4 = MAX_ABS, accepted
-    assert sm.sliced_w2_squared(np.full((2, 4), half), np.zeros((2, 4)), np.eye(4)) == pytest.approx(half ** 2)
-    with pytest.raises(ValueError, match=r"\bagent\b"):
-        sm.sliced_w2_squared(np.full((2, 4), 1.02 * half), np.zeros((2, 4)), np.eye(4))
-    assert sm.w2_1d_costs(np.full(4, sm.MAX_ABS), np.zeros(4)).sum() == pytest.approx(sm.MAX_ABS ** 2)
+    states = np.zeros((2, 4))
+    states[1, 2] = -0.5 * sm.MAX_ABS  # max |entry| · √4 = MAX_ABS: accepted, and the squares stay finite
+    assert np.all(np.isfinite(call(states)))
+    named = rf"(?<![\w\[]){re.escape(name)}(?![\w\]])"  # and the bound on max |entry| * sqrt(d), and the value
+    with pytest.raises(ValueError, match=rf"^(?=.*{named})(?=.*sqrt\(d\)(?!\w))(?=.*1\.2e\+150)"):
+        call(states * 1.2)  # 0.6 · MAX_ABS · √4 = 1.2e150 > MAX_ABS: refused
+    assert sm.w2_1d_costs(np.full(4, -sm.MAX_ABS), np.zeros(4)).sum() == pytest.approx(sm.MAX_ABS ** 2)
+    with pytest.raises(ValueError, match=r"^(?!.*sqrt)(?=.*\bx\b)(?=.*1\.2e\+150)"):  # not states: no √d
+        sm.w2_1d_costs(np.full(4, -1.2 * sm.MAX_ABS), np.zeros(4))
 
 
-def test_eq1_theta_tolerance_follows_its_dtype():
+def test_eq1_eq3_unit_norm_and_simplex_tolerances_follow_the_input_dtype():
     off = _theta(_rng(0), 4, 3) * (1 + 1e-6)  # |norm - 1| = 1e-6: within float32 rounding, not float64
-    assert sm.sliced_w2_squared(_rng(1).normal(size=(5, 3)), np.zeros((4, 3)), off.astype(np.float32)) > 0
+    for ok in (off.astype(np.float32), np.eye(3, dtype=int)):  # integers: exact
+        assert sm.sliced_w2_squared(np.ones((5, 3)), np.zeros((4, 3)), ok) > 0
     for bad in (off, (off * (1 + 1e-3)).astype(np.float32)):  # float64 off by 1e-6, float32 off by 1e-3
         with pytest.raises(ValueError, match=r"\btheta\b"):
             sm.sliced_w2_squared(np.zeros((5, 3)), np.zeros((4, 3)), bad)
+    points, thirds = [0.0, 1.0, 3.0], np.full(3, 1 / 3, dtype=np.float32)  # sum 1 + 3e-8: float32 rounding only
+    assert sm.barycentric_cost(points, thirds) == pytest.approx(14 / 9, rel=1e-6)
+    assert sm.barycentric_cost(points, [0, 1, 0]) == 0.0  # integers: exact
+    for bad in (thirds.astype(np.float64), thirds * np.float32(1 + 1e-3)):
+        with pytest.raises(ValueError, match=r"\bweights\b"):
+            sm.barycentric_cost(points, bad)
 
 
 @pytest.mark.parametrize("n, m", [(40, 40), (37, 61), (200, 1000), (23, 50)])
@@ -553,83 +567,98 @@ def test_sec3_3_reward_fn_leaves_out_a_coordinate_constant_in_every_expert_with_
 _X, _TH, Z, V, T = np.zeros((4, 3)), np.eye(3), np.zeros, ValueError, TypeError
 
 
-def _subsample(*args, **kwargs):
-    return sm.concatenate_and_subsample(*args, **kwargs)
+def _reward(method="smmotil", rng=0, demos=(np.ones((5, 3)), Z((4, 3))), **kwargs):
+    return sm.imitation_reward_fn(method, demos, rng, **kwargs)
 
 
-def _reward(method="scotil", rng=0, **kwargs):
-    return sm.imitation_reward_fn(method, [np.ones((5, 3)), np.zeros((4, 3))], rng, **kwargs)
-
-
-_BAD = [  # (equation-argument, call, exception, the argument named, the value shown or None)
+_BAD = [  # (equation-argument, call, exception, the argument named, tokens shown: the value given, the expected)
     ("eq1-K-float", lambda: sm.sample_directions(2.5, 3, 0), T, "K", "2.5"),
     ("eq1-K-bool", lambda: sm.sample_directions(True, 3, 0), T, "K", "True"),
     ("eq1-d-zero", lambda: sm.sample_directions(3, 0, 0), V, "d", "0"),
-    ("eq1-rng-bool", lambda: sm.sample_directions(3, 3, True), T, "rng", "True"),
-    ("eq1-rng-negative", lambda: sm.sample_directions(3, 3, -1), V, "rng", "-1"),
+    ("eq1-rng-bool", lambda: sm.sample_directions(3, 3, True), T, "rng", ("True", "Generator")),
+    ("eq1-rng-negative", lambda: sm.sample_directions(3, 3, -1), V, "rng", ("-1", "Generator")),
     ("eq1-agent-ragged", lambda: sm.sliced_w2_squared([[0.0, 0.0], [1.0]], _X, _TH), V, "agent", None),
-    ("eq2-x-3d", lambda: sm.w2_1d_costs(Z((2, 2, 2)), Z(2)), V, "x", "(2, 2, 2)"),
-    ("eq2-y-rows", lambda: sm.w2_1d_costs(Z((2, 3)), Z((3, 3))), V, "y", "(3, 3)"),
-    ("eq2-x_weights-size", lambda: sm.w2_1d_costs(Z(3), Z(2), [0.5, 0.5]), V, "x_weights", "(2,)"),
+    ("eq2-x-3d", lambda: sm.w2_1d_costs(Z((2, 2, 2)), Z(2)), V, "x", ("(2, 2, 2)", "(K, n)")),
+    ("eq2-y-1d-for-rows", lambda: sm.w2_1d_costs(Z((2, 3)), Z(3)), V, "y", ("(3,)", "(2, m)")),
+    ("eq2-y-rows-for-1d", lambda: sm.w2_1d_costs(Z(3), Z((2, 3))), V, "y", ("(2, 3)", "(m,)")),
+    ("eq2-y-rows", lambda: sm.w2_1d_costs(Z((2, 3)), Z((3, 3))), V, "y", ("(3, 3)", "(2, m)")),
+    ("eq2-x_weights-size", lambda: sm.w2_1d_costs(Z(3), Z(2), [0.5, 0.5]), V, "x_weights", ("(2,)", "(3,)")),
     ("eq2-y_weights-sum", lambda: sm.w2_1d_costs(Z(3), Z(2), None, [0.5, 0.6]), V, "y_weights", "1.1"),
     ("eq2-y_weights-negative", lambda: sm.w2_1d_costs(Z(3), Z(2), None, [1.5, -0.5]), V, "y_weights", "-0.5"),
-    ("eq5-agent-1d", lambda: sm.sliced_w2_costs(Z(3), _X, _TH), V, "agent", "(3,)"),
-    ("eq5-agent-nan", lambda: sm.sliced_w2_costs(np.full((4, 3), np.nan), _X, _TH), V, "agent", None),
+    ("eq5-agent-1d", lambda: sm.sliced_w2_costs(Z(3), _X, _TH), V, "agent", ("(3,)", "(n, d)")),
+    ("eq5-agent-nan", lambda: sm.sliced_w2_costs(np.diag([np.nan, np.inf, 0.0]), _X, _TH), V, "agent", "2"),
     ("eq5-agent-complex", lambda: sm.sliced_w2_costs(_X.astype(complex), _X, _TH), T, "agent", "complex128"),
-    ("eq5-expert-d", lambda: sm.sliced_w2_costs(_X, Z((4, 2)), _TH), V, "expert", "(4, 2)"),
-    ("eq5-theta-K-d-swapped", lambda: sm.sliced_w2_costs(_X, _X, np.full((3, 50), 50 ** -0.5)), V, "theta", "(3, 50)"),
+    ("eq5-expert-d", lambda: sm.sliced_w2_costs(_X, Z((4, 2)), _TH), V, "expert", ("(4, 2)", "(m, 3)")),
+    ("eq5-theta-1d", lambda: sm.sliced_w2_costs(_X, _X, Z(3)), V, "theta", ("(3,)", "(K, 3)")),
     ("eq5-theta-not-unit", lambda: sm.sliced_w2_costs(_X, _X, np.diag([1.0, 2.0, 1.0])), V, "theta", "2.0"),
-    ("sec3_1-demonstrations-empty", lambda: _subsample([], 3, 0), V, "demonstrations", "[]"),
-    ("sec3_1-demonstrations-one-array", lambda: _subsample(Z((40, 3)), 5, 0), V, "demonstrations", "(40, 3)"),
-    ("sec3_1-demonstrations[1]-d", lambda: _subsample([_X, Z((2, 2))], 3, 0), V, "demonstrations[1]", "(2, 2)"),
-    ("sec3_1-n_atoms-over-pool", lambda: _subsample([_X], 5, 0), V, "n_atoms", "5"),
-    ("sec3_1-replace-int", lambda: _subsample([_X], 2, 0, replace=1), T, "replace", "1"),
-    ("eq3-points-empty", lambda: sm.barycentric_cost(Z((0, 3)), [0.5, 0.5]), V, "points", "(0, 3)"),
+    ("eq5-theta-short-row", lambda: sm.sliced_w2_costs(_X, _X, np.diag([1.0, 0.5, 1.2])), V, "theta", "0.5"),  # worst
+    ("sec3_1-demonstrations-empty", lambda: sm.concatenate_and_subsample([], 3, 0), V, "demonstrations", "[]"),
+    ("sec3_1-demonstrations-2d", lambda: sm.concatenate_and_subsample(_X, 3, 0), V, "demonstrations", "(4, 3)"),
+    ("sec3_1-demonstrations[1]-d", lambda: sm.concatenate_and_subsample([_X, Z((2, 2))], 3, 0), V, "demonstrations[1]",
+     ("(2, 2)", "(T_p, 3)")),
+    ("sec3_1-n_atoms-zero", lambda: sm.concatenate_and_subsample([_X], 0, 0), V, "n_atoms", "0"),
+    ("sec3_1-n_atoms-over-pool", lambda: sm.concatenate_and_subsample([_X], 5, 0), V, "n_atoms", "5"),
+    ("sec3_1-replace-int", lambda: sm.concatenate_and_subsample([_X], 2, 0, replace=1), T, "replace", "1"),
+    ("eq3-points-empty", lambda: sm.barycentric_cost(Z((0, 3)), [0.5, 0.5]), V, "points", ("(0, 3)", "(..., M)")),
+    ("eq3-points-scalar", lambda: sm.barycentric_cost(1.0, [1.0]), V, "points", "()"),
     ("eq3-weights-size", lambda: sm.barycentric_cost(Z(3), [0.5, 0.5]), V, "weights", "(2,)"),
-    ("eq3-measures-one", lambda: sm.multimarginal_cost([Z(3)]), V, "measures", None),
-    ("eq3-measures[1]-rows", lambda: sm.mw2_1d_costs([Z((2, 3)), Z((3, 3))]), V, "measures[1]", "(3, 3)"),
+    ("eq3-measures-one", lambda: sm.multimarginal_cost((Z((2, 2)),)), V, "measures", "tuple"),
+    ("eq3-measures[1]-3d", lambda: sm.mw2_1d_costs([Z(3), Z((1, 1, 1))]), V, "measures[1]", ("(1, 1, 1)", "(K, n_p)")),
+    ("eq3-measures[1]-rows", lambda: sm.mw2_1d_costs([Z((2, 3)), Z((3, 3))]), V, "measures[1]", ("(3, 3)", "(2,)")),
+    ("eq3-measures[1]-rows-for-1d", lambda: sm.mw2_1d_costs([Z(3), Z((2, 3))]), V, "measures[1]", ("(2, 3)", "()")),
     ("eq3-part", lambda: sm.mw2_1d_costs([Z(3), Z(3)], part="all"), V, "part", "'all'"),
+    ("eq3-weights-sum", lambda: sm.mw2_1d_costs([Z(3), Z(3)], [0.3, 0.3]), V, "weights", "0.6"),
     ("eq3-weights[0]-agent", lambda: sm.mw2_1d_costs([Z(3), Z(3)], [1.0, 0.0], part="agent"), V, "weights[0]", "1.0"),
-    ("eq4-measures-one", lambda: sm.sliced_mw2_squared([_X], _TH), V, "measures", None),
-    ("eq4-theta-d", lambda: sm.sliced_mw2_squared([Z((4, 2))] * 2, _TH), V, "theta", "(3, 3)"),
+    ("eq4-measures-one", lambda: sm.sliced_mw2_squared([[[1.0, 2.0]]], [[1.0, 0.0]]), V, "measures", "[[[1.0, 2.0]]]"),
+    ("eq4-theta-d", lambda: sm.sliced_mw2_squared([Z((4, 2))] * 2, _TH), V, "theta", ("(3, 3)", "(K, 2)")),
     ("eq4-weights-sum", lambda: sm.sliced_mw2_squared([_X, _X], _TH, [0.3, 0.3]), V, "weights", "0.6"),
     ("eq6-experts-empty", lambda: sm.sliced_mw2_costs(_X, [], _TH), V, "experts", "[]"),
-    ("eq6-experts[1]-d", lambda: sm.sliced_mw2_costs(_X, [_X, Z((4, 2))], _TH), V, "experts[1]", "(4, 2)"),
+    ("eq6-experts[0]-d", lambda: sm.sliced_mw2_costs(_X, [Z((4, 2))], _TH), V, "experts[0]", ("(4, 2)", "(T_p, 3)")),
     ("eq6-part", lambda: sm.sliced_mw2_costs(_X, [_X], _TH, part="expert"), V, "part", "'expert'"),
     ("sec3_2-weights[0]", lambda: sm.barycenter_w2_costs(_X, [_X], _TH, [1.0, 0.0]), V, "weights[0]", "1.0"),
-    ("sec3_3-costs-2d", lambda: sm.cost_to_reward(Z((2, 2)), 4), V, "costs", "(2, 2)"),
+    ("sec3_3-costs-2d", lambda: sm.cost_to_reward(Z((2, 2)), 4), V, "costs", ("(2, 2)", "(n_states,)")),
     ("sec3_3-costs-negative", lambda: sm.cost_to_reward([-1e-3], 10), V, "costs", "-0.001"),
     ("sec3_3-n-zero", lambda: sm.cost_to_reward([0.1], 0), V, "n", "0"),
-    ("sec3_3-alpha-zero", lambda: sm.cost_to_reward([0.1], 10, alpha=0.0), V, "alpha", "0.0"),
+    ("sec3_3-alpha-zero", lambda: sm.cost_to_reward([0.1], 10, alpha=0.0), V, "alpha", ("0.0", "> 0")),
     ("sec3_3-alpha-bool", lambda: sm.cost_to_reward([0.1], 10, alpha=True), T, "alpha", "True"),
-    ("sec3_3-beta-inf", lambda: sm.cost_to_reward([0.1], 10, beta=np.inf), V, "beta", "inf"),
+    ("sec3_3-beta-inf", lambda: sm.cost_to_reward([0.1], 10, beta=np.inf), V, "beta", ("inf", ">= 0")),
     ("sec3_3-transform", lambda: sm.cost_to_reward([0.1], 10, transform="linear"), V, "transform", "'linear'"),
-    ("sec3_3-mean-2d", lambda: sm.Standardizer(Z((2, 2)), np.ones(2)), V, "mean", "(2, 2)"),
+    ("sec3_3-mean-2d", lambda: sm.Standardizer(Z((2, 2)), np.ones(2)), V, "mean", ("(2, 2)", "(d,)")),
     ("sec3_3-std-zero", lambda: sm.Standardizer(Z(2), np.array([1.0, 0.0])), V, "std", "0.0"),
-    ("sec3_3-states-d", lambda: sm.Standardizer.fit([_X]).transform(Z((2, 2))), V, "states", "(2, 2)"),
+    ("sec3_3-std-length", lambda: sm.Standardizer(Z(2), np.ones(3)), V, "std", ("(3,)", "(2,)")),
+    ("sec3_3-demonstrations[0]-0d", lambda: sm.Standardizer.fit([0.0]), V, "demonstrations[0]", ("()", "(T_p, d)")),
+    ("sec3_3-states-d", lambda: sm.Standardizer.fit([_X]).transform(Z((2, 2))), V, "states", ("(2, 2)", "(n, 3)")),
     ("sec3_3-method", lambda: _reward("pwil"), V, "method", "'pwil'"),
-    ("sec3_3-rng-bool", lambda: _reward(rng=True, scotil_atoms=9), T, "rng", "True"),
+    ("sec3_3-demonstrations-int", lambda: _reward(demos=5), V, "demonstrations", "int 5"),
+    ("sec3_3-rng-bool", lambda: _reward(rng=True), T, "rng", "True"),
     ("sec3_3-n_directions", lambda: _reward(n_directions=0), V, "n_directions", "0"),
     ("sec3_3-alpha-negative", lambda: _reward(alpha=-1.0), V, "alpha", "-1.0"),
-    ("sec3_3-smmotil_part", lambda: _reward("smmotil", smmotil_part="all"), V, "smmotil_part", "'all'"),
+    ("sec3_3-smmotil_part", lambda: _reward(smmotil_part="all"), V, "smmotil_part", "'all'"),
     ("sec3_3-scotil_atoms-float", lambda: _reward(scotil_atoms=2.0), T, "scotil_atoms", "2.0"),
-    ("sec3_3-scotil_atoms-over-pool", lambda: _reward(scotil_atoms=10), V, "scotil_atoms", "10"),
+    ("sec3_3-scotil_atoms-over-pool", lambda: _reward("scotil", scotil_atoms=10), V, "scotil_atoms", "10"),
     ("sec3_3-scotil_exact_pool-str", lambda: _reward(scotil_exact_pool="no"), T, "scotil_exact_pool", "'no'"),
-    ("sec3_3-demonstrations-constant", lambda: sm.imitation_reward_fn("smmotil", [np.ones((5, 3))] * 2, 0), V,
-     "demonstrations", None),
-    ("sec3_3-next_observations-d", lambda: _reward("smmotil")(Z((3, 2)), 0), V, "next_observations", "(3, 2)"),
-    ("sec3_3-rng-of-the-call", lambda: _reward("smmotil")(_X, "x"), T, "rng", "'x'"),
+    ("sec3_3-demonstrations-constant", lambda: _reward(demos=[Z((5, 3))]), V, "demonstrations", None),
+    ("sec3_3-next_observations-d", lambda: _reward()(Z((3, 2)), 0), V, "next_observations", ("(3, 2)", "(n, 3)")),
+    ("sec3_3-rng-of-the-call", lambda: _reward()(_X, "x"), T, "rng", ("str 'x'", "Generator")),
 ]
 
 
-@pytest.mark.parametrize("call, exc, name, given", [row[1:] for row in _BAD], ids=[row[0] for row in _BAD])
-def test_bad_input_raises_the_right_error_naming_the_argument_and_the_value(call, exc, name, given):
+@pytest.mark.parametrize("call, exc, name, shown", [row[1:] for row in _BAD], ids=[row[0] for row in _BAD])
+def test_bad_input_raises_the_right_error_naming_the_argument_the_value_given_and_the_expected(call, exc, name, shown):
     with pytest.raises(exc, match=rf"(?<![\w\[]){re.escape(name)}(?![\w\]])") as info:
         call()
     message = str(info.value)
     assert "\n" not in message  # one line: no array repr, no numpy message left unexplained
     assert "inhomogeneous" not in message
-    assert given is None or re.search(rf"(?<![\w.]){re.escape(given)}(?![\w.])", message), message
+    for token in [shown] if isinstance(shown, str) else shown or []:
+        assert re.search(rf"(?<![\w.]){re.escape(token)}(?![\w.])", message), (token, message)
+
+
+@pytest.mark.parametrize("shape, hint", [((3, 50), True), ((5, 2), False)])  # d = 3 rows: K and d swapped?
+def test_eq5_a_wrong_theta_shape_gets_the_hint_k_and_d_swapped_only_when_theta_has_d_rows(shape, hint):
+    with pytest.raises(ValueError, match=rf"\btheta\b.*\(K, 3\).*{re.escape(str(shape))}(?![\w.])") as info:
+        sm.sliced_w2_costs(_X, _X, np.full(shape, shape[1] ** -0.5))
+    assert ("swapped" in str(info.value)) == hint
 
 
 # ---- The grading promise, checked on real copies of the module under test --------------------

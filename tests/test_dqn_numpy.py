@@ -546,8 +546,10 @@ def test_the_default_dqn_learns_in_a_few_episodes(name, episodes, untrained_belo
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["scotil", "smmotil"])
 def test_an_imitating_agent_learns_the_swing_up_from_the_ot_reward_alone(method):
-    import smmotil
-    data = Path(__file__).resolve().parents[1] / "data" / "experts_pendulum-length.npz"
+    smmotil = pytest.importorskip("smmotil", reason="the OT reward is smmotil.py's")
+    data = Path(dq.__file__).resolve().parent / "data" / "experts_pendulum-length.npz"
+    if not data.exists():                              # a copy of dqn_numpy.py alone
+        pytest.skip(f"needs the repository's demonstrations, {data}")
     with np.load(data) as z:                           # Table 1's five demonstrations
         reward_fn = smmotil.imitation_reward_fn(method, [z[f"states_{p}"] for p in range(5)], 0)
     cfg = dq.DQNConfig(seed=0, keep_best=False, eval_every=0)   # as the experiment
