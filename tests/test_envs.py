@@ -217,6 +217,7 @@ def test_spaces_attributes_equality_and_repr():
 
 def test_space_seed_returns_the_seed_none_draws_one_and_samples_repeat():
     space = envs.Discrete(3)
+    assert space.sample() in (0, 1, 2)   # a new space samples before any seed
     drawn = space.seed()
     assert isinstance(drawn, int) and drawn > 2**32
     first = [space.sample() for _ in range(20)]
@@ -266,6 +267,16 @@ def test_pendulum_rewards_reach_both_bounds():
     assert env.step(4)[1] == pytest.approx(REWARD_MIN, abs=1e-12)
     env.state = (0.0, 0.0)                       # upright at rest, no torque
     assert env.step(2)[1] == 0.0 and round(REWARD_MIN, 7) == -16.2736044
+
+
+def test_pendulum_reward_equals_gymnasiums_bit_for_bit_at_any_angle():
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    from gymnasium.envs.classic_control import PendulumEnv
+    ours, theirs = Pendulum(), PendulumEnv()
+    theirs.reset(seed=0)
+    for theta, theta_dot in np.random.default_rng(0).uniform(-8.0, 8.0, (200, 2)) * (3, 1):
+        ours.state, theirs.state = (theta, theta_dot), np.array([theta, theta_dot])
+        assert ours.step(4)[1] == theirs.step([2.0])[1]   # θ wrapped as Gymnasium wraps it
 
 
 # ---- A real gymnasium.Env: gymnasium.make, check_env, the registry, wrappers ----
@@ -423,6 +434,7 @@ def test_env_attributes_observations_and_states_have_gymnasiums_types(name, dim,
     env = make(name)
     assert env.metadata == {"render_modes": ["human", "rgb_array"], "render_fps": fps}
     assert env.spec is None and env.unwrapped is env and env.render_mode is None
+    assert env.elapsed_steps == 0                         # before the first reset
     assert env.observation_space.shape == (dim,) and env.observation_space.dtype == float
     obs, info = env.reset(seed=0)
     assert (obs.dtype, obs.shape, env.obs_dim, info) == (np.float64, (dim,), dim, {})
@@ -474,16 +486,17 @@ def test_derived_quantities_follow_parameters():
         assert (env.n_actions, env.action_space.n, type(env.n_actions)) == (n, n, int)
 
 
-@pytest.mark.parametrize("env, text", [
-    (Pendulum(), "Pendulum(length=1.0, mass=1.0, gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, "
-                 "2.0), max_steps=200, version='v1')"),
-    (Pendulum(length=0.5, max_steps=7, version="v0"), "Pendulum(length=0.5, mass=1.0, "
-     "gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=7, version='v0')"),
-    (CartPole(), "CartPole(length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, max_steps=200)"),
-    (CartPole(masspole=0.5, gravity=0.5, max_steps=None),
+@pytest.mark.parametrize("name, params, text", [
+    ("Pendulum", {}, "Pendulum(length=1.0, mass=1.0, gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, "
+     "2.0), max_steps=200, version='v1')"),
+    ("Pendulum", dict(length=0.5, gravity=0.5, max_steps=7, version="v0"), "Pendulum(length=0.5, "
+     "mass=1.0, gravity=0.5, torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=7, version='v0')"),
+    ("CartPole", {}, "CartPole(length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, "
+     "max_steps=200)"),
+    ("CartPole", dict(masspole=0.5, gravity=0.5, max_steps=None),
      "CartPole(length=0.5, masscart=1.0, masspole=0.5, gravity=0.5, max_steps=None)")])
-def test_repr_lists_every_parameter_and_the_defaults_are_gymnasiums(env, text):
-    assert repr(env) == text
+def test_repr_lists_every_parameter_and_the_defaults_are_gymnasiums(name, params, text):
+    assert repr(make(name, **params)) == text
 
 
 def test_paper_experts_table_is_table_1():
@@ -504,9 +517,10 @@ def frame(name, state, **params):
     return env.render()
 
 
-def blue_column(image):
-    """Mean column of the rod's "C0"-blue pixels, as a fraction of the frame width."""
-    return np.nonzero((image[:, :, 2] > 150) & (image[:, :, 0] < 100))[1].mean() / image.shape[1]
+def blue_centre(image):
+    """Mean (column, row) of the rod's "C0"-blue pixels, as fractions of the frame's size."""
+    rows, columns = np.nonzero((image[:, :, 2] > 150) & (image[:, :, 0] < 100))
+    return columns.mean() / image.shape[1], rows.mean() / image.shape[0]
 
 
 def test_render_rgb_array_frames_have_frame_size_and_follow_the_state_once_reset():
@@ -522,9 +536,11 @@ def test_render_rgb_array_frames_have_frame_size_and_follow_the_state_once_reset
         assert image.dtype == np.uint8 and image.shape == make(name).frame_size[::-1] + (3,)
         with matplotlib.rc_context(others):    # matplotlib's defaults change nothing
             np.testing.assert_array_equal(frame(name, state), image)
-    # θ counter-clockwise: θ = +π/2 puts the rod tip on the left, θ = -π/2 on the right
-    assert blue_column(frame("Pendulum", (math.pi / 2, 0.0))) < 0.4
-    assert blue_column(frame("Pendulum", (-math.pi / 2, 0.0))) > 0.6
+    # θ counter-clockwise: θ = +π/2 puts the rod tip on the left, θ = -π/2 on the right, of
+    # the pivot at the frame's centre (draw fills the frame)
+    left, right = (blue_centre(frame("Pendulum", (t, 0.0))) for t in (math.pi / 2, -math.pi / 2))
+    assert left[0] < 0.4 and right[0] > 0.6
+    assert (left[1], right[1]) == pytest.approx((0.5, 0.5), abs=0.01)
     env = started("CartPole", render_mode="rgb_array")
     first = env.render()
     for t in range(10):
@@ -534,6 +550,11 @@ def test_render_rgb_array_frames_have_frame_size_and_follow_the_state_once_reset
     assert env.render().shape == (400, 600, 3)   # a closed env draws again on demand
 
 
+def is_gray(color):
+    red, green, blue = matplotlib.colors.to_rgb(color)
+    return red == green == blue and 0 < red < 1
+
+
 @pytest.mark.parametrize("length, theta", [(0.7, 0.3), (0.4, -2.0)])
 def test_pendulum_draw_puts_the_rod_tip_at_length_from_the_pivot(length, theta):
     ax = Figure().add_subplot()
@@ -541,7 +562,10 @@ def test_pendulum_draw_puts_the_rod_tip_at_length_from_the_pivot(length, theta):
     tip = (-length * math.sin(theta), length * math.cos(theta))     # θ counter-clockwise
     np.testing.assert_allclose(rod.get_xydata(), [(0.0, 0.0), tip], atol=1e-12)
     assert (rod.get_color(), rod.get_linewidth(), rod.get_solid_capstyle()) == ("C0", 4, "round")
-    assert [line.get_xydata().tolist() for line in ax.lines if line is not rod] == [[[0, 0]]]
+    pivot, = [line for line in ax.lines if line is not rod]          # a gray 4-point dot
+    assert (pivot.get_xydata().tolist(), pivot.get_marker(), pivot.get_markersize()) == (
+        [[0, 0]], "o", 4)
+    assert is_gray(pivot.get_color())
     assert ax.get_xlim() == ax.get_ylim() == pytest.approx((-1.2 * length, 1.2 * length))
 
 
@@ -554,8 +578,10 @@ def test_cartpole_draw_puts_the_cart_at_x_and_the_pole_tip_2_l_away(length, x_ca
     tip = (x_cart + 2 * length * math.sin(theta), 2 * length * math.cos(theta))
     np.testing.assert_allclose(pole.get_xydata(), [(x_cart, 0.0), tip], atol=1e-12)
     assert (pole.get_color(), pole.get_linewidth()) == ("C0", 4)
-    track = [np.asarray(line.get_ydata()).tolist() for line in ax.lines if line is not pole]
-    assert track == [[0.0, 0.0]]                                     # the track at y = 0
+    assert matplotlib.colors.to_rgba(cart.get_facecolor()) == (0, 0, 0, 1)   # black
+    track, = [line for line in ax.lines if line is not pole]   # a gray 0.8-point line at y = 0
+    assert (list(track.get_ydata()), track.get_linewidth()) == ([0, 0], 0.8)
+    assert is_gray(track.get_color())
     assert ax.get_xlim() == pytest.approx((-2.88, 2.88))             # ±1.2 x_threshold
     assert ax.get_ylim() == pytest.approx((-0.3, 2.2 * length))
 
@@ -584,59 +610,75 @@ def test_render_human_shows_reset_and_step_in_a_window_close_closes(name, fps, m
 PHYSICAL = ([("Pendulum", arg) for arg in ("length", "mass", "gravity")]
             + [("CartPole", arg) for arg in ("length", "masscart", "masspole", "gravity")])
 V, T = ValueError, TypeError
-BAD = [  # (call, exception, the argument named, the value given as the message shows it)
-    *[(f"{n}({a}=0.0)", V, a, "0.0") for n, a in PHYSICAL],
-    ("Pendulum(length=-1.0)", V, "length", "-1.0"), ("Pendulum(mass=nan)", V, "mass", "nan"),
-    ("CartPole(masscart=inf)", V, "masscart", "inf"),
-    ("CartPole(gravity='9.8')", T, "gravity", "'9.8'"),
-    ("CartPole(masspole=True)", T, "masspole", "True"),
-    ("Pendulum(max_steps=0)", V, "max_steps", "0"),
-    ("CartPole(max_steps=1.5)", T, "max_steps", "1.5"),
-    ("Pendulum(max_steps=True)", T, "max_steps", "True"),
-    ("Pendulum(torques=())", V, "torques", "()"), ("Pendulum(torques=2.0)", T, "torques", "2.0"),
-    ("Pendulum(torques='abc')", T, "torques", "'abc'"),
-    ("Pendulum(torques=(1.0, '2'))", T, "torques[1]", "'2'"),
-    ("Pendulum(torques=(0.0, nan))", V, "torques[1]", "nan"),
-    ("Pendulum(version='v2')", V, "version", "'v2'"), ("Pendulum(version=1)", V, "version", "1"),
-    ("CartPole(render_mode='rgb')", V, "render_mode", "'rgb'"),
-    ("make('Acrobot')", V, "name", "'Acrobot'"), ("make(None)", V, "name", "None"),
-    ("expert_params('Acrobot', 'length')", V, "name", "'Acrobot'"),
-    ("expert_params('Pendulum', 'masscart')", V, "varied", "'masscart'"),
-    ("expert_params('CartPole', None)", V, "varied", "None"),
-    ("started('Pendulum').step(1.0)", T, "action", "1.0"),
-    ("started('CartPole').step(2)", V, "action", "2"),
-    ("setattr(Pendulum(), 'state', (1.0,))", V, "Pendulum.state", "(1.0,)"),
-    ("setattr(Pendulum(), 'state', 3.0)", T, "Pendulum.state", "3.0"),
-    ("setattr(Pendulum(), 'state', (nan, 0.0))", V, "theta", "nan"),
-    ("setattr(Pendulum(), 'state', (0.0, 'a'))", T, "theta_dot", "'a'"),
-    ("setattr(CartPole(), 'state', (0.0,) * 3)", V, "CartPole.state", "(0.0, 0.0, 0.0)"),
-    ("CartPole().reset(seed=-1)", V, "seed", "-1"),
-    ("Pendulum().reset(seed=1.5)", T, "seed", "1.5"), ("Discrete(2).seed(-1)", V, "seed", "-1"),
-    ("CartPole().reset(options=[('low', 0.0)])", T, "options", "[('low', 0.0)]"),
-    ("CartPole().reset(options={'x_init': 1.0})", V, "options", "'x_init'"),
-    ("CartPole().reset(options={'low': '0'})", T, "options['low']", "'0'"),
-    ("CartPole().reset(options={'high': nan})", V, "options['high']", "nan"),
-    ("CartPole().reset(options={'low': 0.1, 'high': 0.0})", V, "options['low']", "0.1"),
-    ("Pendulum().reset(options={'low': 0.0})", V, "options", "'low'"),
-    ("Pendulum().reset(options={'x_init': -0.1})", V, "options['x_init']", "-0.1"),
-    ("Pendulum().reset(options={'y_init': None})", T, "options['y_init']", "None"),
-    ("Discrete(0)", V, "n", "0"), ("Discrete(2.5)", T, "n", "2.5"),
-    ("Discrete(2, start=0.5)", T, "start", "0.5"), ("Box([0.0, 1.0], [1.0])", V, "low", "[1.0]"),
-    ("Box([1.0], [0.0])", V, "low", "[1.0]"), ("Box(0.0, 1.0)", V, "low", "0.0"),
-    ("setattr(Pendulum(), 'np_random', 3)", T, "np_random", "3"),
+BAD = [  # (call, exception, the argument named, its expectation's key term, the value given)
+    *[(f"{n}({a}=0.0)", V, a, "positive", "0.0") for n, a in PHYSICAL],
+    ("Pendulum(length=-1.0)", V, "length", "positive", "-1.0"),
+    ("Pendulum(mass=nan)", V, "mass", "finite", "nan"),
+    ("CartPole(masscart=inf)", V, "masscart", "finite", "inf"),
+    ("CartPole(gravity='9.8')", T, "gravity", "number", "'9.8'"),
+    ("CartPole(masspole=True)", T, "masspole", "number", "True"),
+    ("Pendulum(max_steps=0)", V, "max_steps", ">= 1", "0"),
+    ("CartPole(max_steps=1.5)", T, "max_steps", "integer", "1.5"),
+    ("Pendulum(max_steps=True)", T, "max_steps", "integer", "True"),
+    ("Pendulum(torques=())", V, "torques", "non-empty", "()"),
+    ("Pendulum(torques=2.0)", T, "torques", "sequence", "2.0"),
+    ("Pendulum(torques='abc')", T, "torques", "sequence", "'abc'"),
+    ("Pendulum(torques=(1.0, '2'))", T, "torques[1]", "number", "'2'"),
+    ("Pendulum(torques=(0.0, nan))", V, "torques[1]", "finite", "nan"),
+    ("Pendulum(version='v2')", V, "version", "('v0', 'v1')", "'v2'"),
+    ("Pendulum(version=1)", V, "version", "('v0', 'v1')", "1"),
+    ("CartPole(render_mode='rgb')", V, "render_mode", "['human', 'rgb_array']", "'rgb'"),
+    ("make('Acrobot')", V, "name", "('Pendulum', 'CartPole')", "'Acrobot'"),
+    ("make(None)", V, "name", "('Pendulum', 'CartPole')", "None"),
+    ("expert_params('Acrobot', 'length')", V, "name", "('Pendulum', 'CartPole')", "'Acrobot'"),
+    ("expert_params('Pendulum', 'masscart')", V, "varied", "('length', 'mass')", "'masscart'"),
+    ("expert_params('CartPole', None)", V, "varied", "('length', 'masscart')", "None"),
+    ("started('Pendulum').step(1.0)", T, "action", "range(0, 5)", "1.0"),
+    ("started('CartPole').step(2)", V, "action", "range(0, 2)", "2"),
+    ("setattr(Pendulum(), 'state', (1.0,))", V, "Pendulum.state", "length-2", "(1.0,)"),
+    ("setattr(Pendulum(), 'state', 3.0)", T, "Pendulum.state", "length-2", "3.0"),
+    ("setattr(Pendulum(), 'state', (nan, 0.0))", V, "theta", "finite", "nan"),
+    ("setattr(Pendulum(), 'state', (0.0, 'a'))", T, "theta_dot", "number", "'a'"),
+    ("setattr(CartPole(), 'state', (0.0,) * 3)", V, "CartPole.state", "length-4",
+     "(0.0, 0.0, 0.0)"),
+    ("CartPole().reset(seed=-1)", V, "seed", ">= 0", "-1"),
+    ("Pendulum().reset(seed=1.5)", T, "seed", "integer", "1.5"),
+    ("Discrete(2).seed(-1)", V, "seed", ">= 0", "-1"),
+    ("CartPole().reset(options=[('low', 0.0)])", T, "options", "dict", "[('low', 0.0)]"),
+    ("CartPole().reset(options={'x_init': 1.0})", V, "options", "('low', 'high')", "'x_init'"),
+    ("CartPole().reset(options={'low': '0'})", T, "options['low']", "number", "'0'"),
+    ("CartPole().reset(options={'high': nan})", V, "options['high']", "finite", "nan"),
+    ("CartPole().reset(options={'low': 0.1, 'high': 0.0})", V, "options['low']",
+     "options['high']", "0.1"),
+    ("Pendulum().reset(options={'low': 0.0})", V, "options", "('x_init', 'y_init')", "'low'"),
+    ("Pendulum().reset(options={'x_init': -0.1})", V, "options['x_init']", ">= 0", "-0.1"),
+    ("Pendulum().reset(options={'y_init': None})", T, "options['y_init']", "number", "None"),
+    ("Discrete(0)", V, "n", ">= 1", "0"), ("Discrete(2.5)", T, "n", "integer", "2.5"),
+    ("Discrete(2, start=0.5)", T, "start", "integer", "0.5"),
+    ("Box([0.0, 1.0], [1.0])", V, "low", "one length", "[1.0]"),
+    ("Box([1.0], [0.0])", V, "low", "low <= high", "[1.0]"),
+    ("Box(0.0, 1.0)", V, "low", "vectors", "0.0"),
+    ("setattr(Pendulum(), 'np_random', 3)", T, "np_random", "numpy.random.Generator", "3"),
 ]
 NAMES = {"Pendulum": Pendulum, "CartPole": CartPole, "make": make, "np": np, "nan": math.nan,
          "inf": math.inf, "expert_params": expert_params, "started": started,
          "Discrete": envs.Discrete, "Box": envs.Box}
 
 
-@pytest.mark.parametrize("call, error, argument, given", BAD, ids=[row[0] for row in BAD])
-def test_bad_input_raises_naming_the_argument_and_the_value(call, error, argument, given):
+def says(message, term):
+    """True if ``term`` occurs in ``message`` as a whole word."""
+    return re.search(rf"(?<!\w){re.escape(term)}(?!\w)", message) is not None
+
+
+@pytest.mark.parametrize("call, error, argument, expected, given", BAD, ids=[r[0] for r in BAD])
+def test_bad_input_raises_naming_the_argument_what_it_expects_and_the_value_given(
+        call, error, argument, expected, given):
     with pytest.raises(error) as raised:
         eval(call, dict(NAMES))
     message = str(raised.value)
-    assert re.search(rf"(?<!\w){re.escape(argument)}(?!\w)", message), message
-    assert given in message
+    assert says(message, argument) and says(message, expected) and given in message, message
+    if error is T and argument != "np_random":   # a TypeError also names the type given
+        assert says(message, type(eval(given, dict(NAMES))).__name__), message
 
 
 @pytest.mark.parametrize("name, arg", PHYSICAL + [
