@@ -171,7 +171,7 @@ def _run(args):
         expert_sets = None
         if needs_experts:
             expert_sets = experts.ensure_experts(settings, regenerate=args.regenerate_experts,
-                                            workers=workers)
+                                                 workers=workers)
         if args.experts_only:
             print(stats.format_experts(expert_sets))
             print(f"done in {time.perf_counter() - start:.0f}s")
