@@ -131,11 +131,13 @@ def run(argv=None):
     args = p.parse_args(argv)
     try:
         return _run(args)
-    except RuntimeError as err:  # a busy results dir, or runs that failed
-        print(err, file=sys.stderr)
-        return 1
-    except (ValueError, TypeError) as err:  # bad option values or data: a usage error
-        p.error(str(err))
+    except (RuntimeError, ValueError, TypeError) as err:
+        if sweep.stopping():  # an error the stop caused (inside an import, say): the stop's line
+            raise
+        if isinstance(err, RuntimeError):  # a busy results dir, or runs that failed
+            print(err, file=sys.stderr)
+            return 1
+        p.error(str(err))  # bad option values or data: a usage error
 
 
 def _run(args):

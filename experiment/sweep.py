@@ -10,7 +10,7 @@ describes the behaviour a user sees; tests/test_sweep.py checks each promise.
 
     atomic_write, canonical, digest, code_digests     -- files and digests
     Task, result_file, load_result, run_tasks         -- the saved-run cache
-    pool, lock, interruptible, Interrupted            -- pool, one sweep per folder, signals
+    pool, lock, interruptible, stopping, Interrupted  -- pool, one sweep per folder, signals
 """
 
 from __future__ import annotations
@@ -36,11 +36,16 @@ import numpy as np
 # ---------------------------------------------------------------------------------------
 # Files and digests
 # ---------------------------------------------------------------------------------------
+TMP_SUFFIX = ".sweep-tmp"
+"""Suffix of atomic_write's temporary files, named ``.<file>.<random>.sweep-tmp``: the only
+files this code ever removes from a user's folder (`lock`, after a killed sweep)."""
+
+
 def atomic_write(path, write):
     """`write(file)` into a temporary file in the same folder, then rename: a reader (or a
     killed writer) never sees half a file."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -392,7 +397,7 @@ def lock(results_dir, progress=print):
                      f"which has ended")
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
-        for tmp in Path(results_dir).glob("*.tmp"):  # half-written by a killed sweep
+        for tmp in Path(results_dir).glob(f".*{TMP_SUFFIX}"):  # left by a killed sweep
             tmp.unlink()
         _HELD.add(path)
         try:
@@ -445,6 +450,12 @@ def _first_signal(signum, frame):
     _STOP["signum"] = signum
     threading.excepthook = _quiet_thread
     raise KeyboardInterrupt(signum)
+
+
+def stopping():
+    """True once a stop signal has reached this command (inside `interruptible`): any error
+    raised from then on may be the stop's doing, and is reported as the stop."""
+    return _STOP["signum"] is not None
 
 
 def _quiet_thread(args):

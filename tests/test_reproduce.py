@@ -11,13 +11,14 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
 import reproduce
-from experiment import experts, figure3, figures, runs, stats, studies
+from experiment import experts, figure3, figures, runs, stats, studies, sweep
 
 
 REPO = Path(__file__).resolve().parent.parent
@@ -173,6 +174,28 @@ def test_a_busy_results_dir_is_refused_naming_its_holder_before_experts_are_trai
         os.close(fd)
     err = capsys.readouterr().err
     assert code == 1 and "process 4242" in err and str(tmp_path) in err
+
+
+@pytest.mark.parametrize("error", [RuntimeError, ValueError])
+def test_an_error_raised_after_a_stop_is_reported_as_the_stop(error, tmp_path, capsys,
+                                                              monkeypatch):
+    def stopped_then_failed(*args, **kwargs):  # the stop lands inside a class being created
+        try:                                     # by an import, and CPython turns it into
+            os.kill(os.getpid(), signal.SIGTERM)  # "RuntimeError: Error calling __set_name__"
+            time.sleep(5)
+        except KeyboardInterrupt as stop:
+            raise error("Error calling __set_name__") from stop
+    monkeypatch.setattr(figure3, "run_experiment", stopped_then_failed)
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = reproduce.main(["--methods", "random", "--seeds", "1", "--episodes", "2",
+                               "--results-dir", str(tmp_path)])
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        threading.excepthook = threading.__excepthook__
+    err = capsys.readouterr().err
+    assert code == 143 and err.startswith("interrupted (SIGTERM)") and err.count("\n") == 1
 
 
 def test_a_damaged_demonstration_file_is_a_usage_error_naming_it_and_the_remedy(
@@ -345,7 +368,8 @@ def test_a_signal_while_the_command_imports_or_closes_exits_with_one_line(
     code, err = stopped(proc)
     assert_one_line(code, err, signum)
     if phase == "closing":
-        assert "nothing was half-written" in err and not list(saved_sweep.glob("*.tmp"))
+        assert "nothing was half-written" in err
+        assert not list(saved_sweep.glob(f".*{sweep.TMP_SUFFIX}"))
         json.loads((saved_sweep / "summary.json").read_text())  # whole, old or new
 
 
@@ -380,7 +404,7 @@ def test_a_signal_mid_run_stops_the_sweep_with_one_line_and_no_worker_left(
             os.killpg(proc.pid, signal.SIGKILL)
     if signum == signal.SIGKILL:
         return
-    assert "Traceback" not in err and not list(tmp_path.glob("*.tmp")), err
+    assert "Traceback" not in err and not list(tmp_path.glob(f".*{sweep.TMP_SUFFIX}")), err
     if twice:  # the second signal ends it at once: 128 + signum, or by the signal itself
         # when it lands in the interpreter's exit (a shell shows 128 + signum for both)
         assert code in (128 + signum, -signum) and err.count("\n") <= 1, (code, err)

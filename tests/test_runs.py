@@ -79,7 +79,7 @@ def test_a_tiny_experiment_saves_every_run_and_summarises_smmotil_minus_scotil(t
     assert on_disk == json.loads(json.dumps(summary)) == json.loads((tmp_path / "f/summary.json").read_text())
     assert on_disk["code"] == sweep.code_digests(runs.code_files("smmotil"))
     assert on_disk["computed_runs"] == 6 and on_disk["failures"] == []
-    assert plots == [tmp_path / "f"] and not list(tmp_path.glob("*.tmp"))
+    assert plots == [tmp_path / "f"] and not list(tmp_path.glob(f".*{sweep.TMP_SUFFIX}"))
     entry = summary["settings"]["pendulum-length"]
     assert entry["env"] == "Pendulum" and entry["methods"].keys() == {"scotil", "smmotil", "random"}
     saved = {m: [np.load(p)["return"] for p in sorted(tmp_path.glob(f"pendulum-length__{m}__*"))]

@@ -70,7 +70,7 @@ def test_atomic_write_replaces_the_file_whole_or_leaves_it_as_it_was(tmp_path):
     sweep.atomic_write(path, lambda f: (seen.extend(p.name for p in tmp_path.iterdir()),
                                         f.write(b"new")))
     (tmp,) = set(seen) - {"a.npz"}  # the new bytes go to a temporary beside it, then renamed
-    assert tmp.startswith("a.npz.") and tmp.endswith(".tmp")
+    assert tmp.startswith(".a.npz.") and tmp.endswith(sweep.TMP_SUFFIX)
     assert path.read_bytes() == b"new" and [p.name for p in tmp_path.iterdir()] == ["a.npz"]
     assert path.stat().st_mode & 0o777 == 0o644
 
@@ -209,7 +209,7 @@ def test_run_tasks_saves_each_run_once_as_it_arrives_then_reuses_all_but_a_damag
         first, failures, computed = sweep.run_tasks(tasks, tmp_path, ex, progress=progress)
     assert failures == [] and computed == 3 and _computed(lines) == ["t0", "t1", "t2"]
     assert lines[0] == f"3 runs: 0 already saved, 3 to compute, in {tmp_path}"
-    assert on_disk == [0, 1, 2, 3] and not list(tmp_path.glob("*.tmp"))
+    assert on_disk == [0, 1, 2, 3] and not list(tmp_path.glob(f".*{sweep.TMP_SUFFIX}"))
     assert {i: first[i]["x"][0] for i in range(3)} == {0: 0.0, 1: 1.0, 2: 2.0}
     assert first["also t0"] is first[0]
     again, _, computed, lines = _run(tasks, tmp_path)
@@ -307,14 +307,17 @@ def test_a_held_folder_is_refused_naming_the_holder_and_taken_over_once_it_died(
                 pass
     finally:
         os.close(fd)  # the holder dies: the OS releases its lock, its pid stays in the file
-    (tmp_path / "x.npz.123.tmp").write_bytes(b"half a file")
-    (tmp_path / "keep.npz").write_bytes(b"a result")
+    (tmp_path / f".x.npz.123{sweep.TMP_SUFFIX}").write_bytes(b"half a file")
+    users = {"keep.npz": b"a result", "my-notes.tmp": b"mine", "x.npz.123.tmp": b"mine too"}
+    for name, data in users.items():
+        (tmp_path / name).write_bytes(data)
     lines = []
-    with sweep.lock(tmp_path, lines.append):
-        assert not list(tmp_path.glob("*.tmp")) and (tmp_path / "keep.npz").exists()
+    with sweep.lock(tmp_path, lines.append):  # removes what a killed sweep left, nothing else
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted([".sweep.lock", *users])
+        assert all((tmp_path / name).read_bytes() == data for name, data in users.items())
         with sweep.lock(tmp_path, lines.append):  # it nests in the process that holds it
-            (tmp_path / "y.tmp").write_bytes(b"")  # and an inner lock does not clean up
-        assert (tmp_path / "y.tmp").exists()
+            (tmp_path / f".y{sweep.TMP_SUFFIX}").write_bytes(b"")  # and does not clean up
+        assert (tmp_path / f".y{sweep.TMP_SUFFIX}").exists()
         assert (tmp_path / ".sweep.lock").read_text() == str(os.getpid())
     assert lines == [f"taking over the lock of {tmp_path} left by process 4242, which has ended"]
     assert (tmp_path / ".sweep.lock").read_text() == ""
