@@ -12,8 +12,7 @@ Use: ``history, agent = train(env, DQNConfig(seed=0))``, env from envs.py or Gym
 Test: ``python -m pytest tests/test_dqn_numpy.py dqn_numpy.py``
 
 References (numbered as in the README)
-    [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in
-        Imitation Learning via Optimal Transport. arXiv:2307.10810.
+    [1] I. Sebag, S. Cohen, M. P. Deisenroth. Combining expert demonstrations, arXiv:2307.10810.
     [7] V. Mnih et al. Playing Atari with deep reinforcement learning. arXiv:1312.5602, 2013.
     [8] V. Mnih et al. Human-level control through deep RL. Nature 518:529-533, 2015.
     [9] D. P. Kingma, J. Ba. Adam: a method for stochastic optimization. ICLR 2015.
@@ -273,8 +272,8 @@ def epsilon_at(episode, config):
 class DQNAgent:
     """DQN [7] with a hard-synchronised target network [8] and, by default, the double-DQN
     target [11], trained by Adam [9] on uniform replay. ``rngs``: a Generator per _STREAMS
-    name, from ``SeedSequence(config.seed).spawn`` here, the one seeding place; the agent
-    uses "init", "explore", "replay", and `train` the others (see there)."""
+    name, spawned from ``SeedSequence(config.seed)`` here, the one seeding place; the agent
+    uses "init", "explore", "replay", and `train` the others."""
 
     def __init__(self, obs_dim, n_actions, config=None):
         config = DQNConfig() if config is None else config
@@ -334,8 +333,7 @@ class DQNAgent:
             y = r + γ (1 − terminated) Q⁻(s', a*),   a* = argmax_a Q(s', a)  (double_dqn)
                                                      a* = argmax_a Q⁻(s', a) (otherwise),
         δ = Q(s, a) − y, and ρ is the Huber loss [10] of threshold κ = huber_delta, or δ²/2.
-        y is a constant: no gradient flows through Q⁻ or Q(s', ·).
-        """
+        y is a constant: no gradient flows through Q⁻ or Q(s', ·)."""
         cfg = self.config
         rows = np.arange(len(batch["action"]))
         s2 = batch["next_obs"]
@@ -361,11 +359,8 @@ class DQNAgent:
 
     def save(self, path):
         """Write the weights and the config to an .npz archive (no pickle); return its path.
-
-        ``path`` (str or os.PathLike) gets the suffix ".npz" unless it ends with it, as
-        ``numpy.savez`` does; `load` applies the same rule, so ``save("x")`` and
-        ``load("x")`` both mean x.npz.
-        """
+        ``path`` (str or os.PathLike) gets the suffix ".npz" unless it has it, as ``numpy.savez``
+        does; `load` applies the same rule, so ``save("x")`` and ``load("x")`` mean x.npz."""
         path = _npz_path(path)
         np.savez(path, online=self.online.params, target=self.target.params, obs_dim=self.obs_dim,
                  n_actions=self.n_actions, config=json.dumps(dataclasses.asdict(self.config)))
@@ -382,9 +377,8 @@ class DQNAgent:
 
 
 def env_dims(env, name="env"):
-    """(obs_dim, n_actions) of ``env``: its ``obs_dim``/``n_actions`` (envs.py) or its
-    Gymnasium spaces, a 1-D observation space and a Discrete action space; ``name`` is the
-    argument that the error messages blame."""
+    """(obs_dim, n_actions) of ``env``: its ``obs_dim``/``n_actions`` (envs.py) or its Gymnasium
+    spaces, a 1-D observation and a Discrete action space; errors blame the argument ``name``."""
     if hasattr(env, "obs_dim") and hasattr(env, "n_actions"):
         return int(env.obs_dim), int(env.n_actions)
     shape = getattr(getattr(env, "observation_space", None), "shape", None)
@@ -400,10 +394,9 @@ def env_dims(env, name="env"):
 
 
 def rollout(env, policy, seed, max_steps=None):
-    """One episode of ``policy`` (obs -> action) from ``env.reset(seed=seed)``, to its
-    termination, truncation or ``max_steps`` steps (None: no cap). Returns (states, return):
-    s_1..s_n (n, obs_dim), the observation after every step (what a ``reward_fn`` sees; an
-    expert's demonstration), and the environment's return."""
+    """One episode of ``policy`` (obs -> action) from ``env.reset(seed=seed)``, to its end or
+    ``max_steps`` steps (None: no cap). Returns (states, return): s_1..s_n (n, obs_dim), the
+    observation after every step (what a ``reward_fn`` sees; a demonstration), and the return."""
     if max_steps is not None:
         _check_int("max_steps", max_steps, 1)
     obs, _ = env.reset(seed=seed)
@@ -430,26 +423,26 @@ def evaluate(agent, env, episodes, seed):
 def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     """Train a DQN on ``env``: the learner of paper Sec. 3.3, rewards fixed at episode end.
 
-    Each step takes an ε-greedy action and, once ``learning_starts`` transitions are
-    stored, updates every ``train_every`` steps. Every episode, in training and in
-    evaluation, stops after ``config.max_steps`` steps (200 by default) if the env has not
-    ended it, also where the env's own limit is longer (CartPole-v1: 500); that stop is a
-    truncation. At an episode's end its rewards are fixed, the env's or
-    ``reward_fn(next_observations, rng)`` ((n, obs_dim) states s_1..s_n -> (n,) real; ``rng``
-    a Generator for the reward's own randomness, such as directions), scaled by
-    ``reward_scale`` and stored in replay: env and imitation rewards share one code path.
-    Every ``eval_every`` episodes and at the last, the greedy policy plays ``eval_episodes``
-    episodes of ``eval_env`` (default ``env``) from fixed start states, scored by the mean
-    true return, or the mean imitation return with ``reward_fn`` (no true reward reaches
-    an imitator); ``keep_best`` returns the best-scoring weights. Streams (DQNAgent): env
-    resets from "env_reset", start states from "eval"; ``rng`` is "reward" in training and,
-    in scoring, "eval_reward" re-seeded at each evaluation, so evaluating never changes what
-    the agent trains on and every checkpoint is scored with the same draws.
+    Each step takes an ε-greedy action and, once ``learning_starts`` transitions are stored,
+    updates every ``train_every`` steps. Every episode, in training and in evaluation, stops
+    after ``config.max_steps`` steps (200 by default) if the env has not ended it, also where
+    the env's own limit is longer (CartPole-v1: 500); that stop is a truncation. At an
+    episode's end its rewards are fixed, the env's or ``reward_fn(next_observations, rng)``
+    ((n, obs_dim) states s_1..s_n -> (n,) real; ``rng`` a Generator for the reward's own
+    randomness, such as directions), scaled by ``reward_scale`` and stored in replay: env and
+    imitation rewards share one code path. Every ``eval_every`` episodes and at the last, the
+    greedy policy plays ``eval_episodes`` episodes of ``eval_env`` (default ``env``) from fixed
+    start states, scored by the mean true return, or the mean imitation return with
+    ``reward_fn`` (no true reward reaches an imitator); ``keep_best`` returns the best-scoring
+    weights. Streams (DQNAgent): env resets from "env_reset", start states from "eval"; ``rng``
+    is "reward" in training and, in scoring, "eval_reward" re-seeded at each evaluation, so
+    evaluating never changes what the agent trains on and every checkpoint is scored with the
+    same draws.
 
-    Returns (history, agent). history: per episode "return" (true), "imitation_return"
-    (of reward_fn; NaN without), "length", "loss" (mean TD loss; NaN if no update),
-    "epsilon"; per evaluation "eval_episode" (1-based), "eval_return" (mean true greedy
-    return), "eval_score"; "best_episode" (0-d), the episode of the returned weights.
+    Returns (history, agent). history: per episode "return" (true), "imitation_return" (of
+    reward_fn; NaN without), "length", "loss" (mean TD loss; NaN if no update), "epsilon"; per
+    evaluation "eval_episode" (1-based), "eval_return" (mean true greedy return), "eval_score";
+    "best_episode" (0-d), the episode of the returned weights.
     """
     config = DQNConfig() if config is None else config     # DQNAgent checks its type
     episodes = _check_int("episodes", episodes, 1)

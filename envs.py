@@ -13,16 +13,13 @@ Paper map
 Notation: θ angle from upright (rad), θ̇ its rate (rad/s), u torque (N m), F force (N), x cart
 position (m), l length (m; CartPole: HALF the pole), m, m_c, m_p masses (kg), g (m/s²).
 
-Use: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then
-``obs, reward, terminated, truncated, info = env.step(env.action_space.sample())``. With
-Gymnasium installed, ``gymnasium.make("envs:smmotil/CartPole-v1", length=1.2)`` builds a
-real ``gymnasium.Env`` (ids in ``GYMNASIUM_IDS``); importing this file never imports Gymnasium.
-Test: ``python -m pytest tests/test_envs.py envs.py``.
-
-References (numbered as in the README): [1] Sebag, Cohen, Deisenroth, On combining expert
-demonstrations in imitation learning via optimal transport, arXiv:2307.10810. [12] Brockman
-et al., OpenAI Gym, arXiv:1606.01540. [13] Towers et al., Gymnasium, arXiv:2407.17032.
-[14] Barto, Sutton, Anderson, IEEE Trans. SMC 13(5):834-846, 1983.
+Use: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then ``env.step(action)``; with
+Gymnasium installed, ``gymnasium.make("envs:smmotil/CartPole-v1", length=1.2)`` builds a real
+``gymnasium.Env`` (ids in ``GYMNASIUM_IDS``); importing this file never imports Gymnasium.
+Test: ``python -m pytest tests/test_envs.py envs.py``. References (numbered as in the README):
+[1] Sebag, Cohen, Deisenroth, arXiv:2307.10810. [12] Brockman et al., OpenAI Gym,
+arXiv:1606.01540. [13] Towers et al., Gymnasium, arXiv:2407.17032. [14] Barto, Sutton,
+Anderson, IEEE Trans. SMC 13(5):834-846, 1983.
 """
 
 import math
@@ -373,10 +370,9 @@ class Pendulum(_Env):
     pivot must swing it up and hold it upright. θ = 0 is upright (the goal), θ = ±π hangs
     down; θ and u are counter-clockwise. ``state = (θ, θ̇)``, θ never wrapped.
 
-    Observation (float64; Gymnasium: float32) and ``observation_space`` bounds:
-        cos θ in [-1, 1], sin θ in [-1, 1], θ̇ (rad/s) in [-8, 8].
-    Actions: ``Discrete(len(torques))``, action i applies u = clip(torques[i], -2, 2) N m
-    (Gymnasium's torque is continuous; discretised here for the paper's DQN).
+    Observation (float64; Gymnasium: float32), ``observation_space`` bounds: cos θ in [-1, 1],
+    sin θ in [-1, 1], θ̇ (rad/s) in [-8, 8]. Actions: ``Discrete(len(torques))``, action i
+    applies u = clip(torques[i], -2, 2) N m (Gymnasium's is continuous; discrete for the DQN).
     Dynamics: inertia m l²/3 about the pivot, gravity torque (m g l/2) sin θ, so
 
     .. math:: \ddot\theta = \frac{3g}{2l}\sin\theta + \frac{3}{m l^2}\,u
@@ -391,8 +387,7 @@ class Pendulum(_Env):
     ``reset(options=...)`` gives them, as in Gymnasium. End: never terminated; truncated.
 
     Parameters (read-only; ``gravity_coefficient``, ``torque_coefficient`` follow them)
-        length, mass : float, default 1.0 -- rod length l (m) and mass m (kg). Paper:
-            experts l = 0.3, 0.5, 1.2, 1.5, 1.7 or m = 0.1, 0.6, 1.2, 1.8, 2.0.
+        length, mass : float, default 1.0 -- rod length l (m), mass m (kg); Table 1 experts.
         gravity : float, default 10.0 -- g (m/s²); Gymnasium's 10.0, not 9.81.
         torques : sequence of float, default (-2.0, -1.0, 0.0, 1.0, 2.0) -- N m per action.
         max_steps : int or None, default 200 -- truncation horizon (paper Table 2: 200).
@@ -432,27 +427,22 @@ class Pendulum(_Env):
 
     @property
     def length(self):
-        """Rod length l (m)."""
         return self._length
 
     @property
     def mass(self):
-        """Rod mass m (kg)."""
         return self._mass
 
     @property
     def gravity(self):
-        """Gravitational acceleration g (m/s²)."""
         return self._gravity
 
     @property
     def torques(self):
-        """Torque per action (N m), before the clip."""
         return self._torques
 
     @property
     def version(self):
-        """Integrator order, "v0" or "v1"."""
         return self._version
 
     @property
@@ -464,7 +454,6 @@ class Pendulum(_Env):
     def torque_coefficient(self):
         """3/(m l²) (1/(kg m²)): θ̈ per N m, 1 / inertia."""
         return 3.0 / (self._mass * self._length**2)
-
 
     def _transition(self, state, action):
         theta, theta_dot = state
@@ -538,9 +527,8 @@ class CartPole(_Env):
     Parameters (read-only)
         length : float, default 0.5 -- HALF the pole length l (m), pivot to centre of mass
             (Gymnasium's ``length``). Paper: agent 0.5, experts 0.1, 0.3, 1.2, 1.5, 2.0.
-        masscart, masspole : float, default 1.0, 0.1 -- cart mass m_c, pole mass m_p (kg).
-            Paper m_c: agent 1, experts 0.001, 0.5, 2.1, 5.0, 8.0.
-        gravity : float, default 9.8 -- g (m/s²).
+        masscart, masspole : float, default 1.0, 0.1 -- cart mass m_c (Table 1 varies it),
+            pole mass m_p (kg). gravity : float, default 9.8 -- g (m/s²).
         max_steps, render_mode : as for ``Pendulum``.
 
     Gymnasium's ``CartPoleEnv`` caches ``total_mass`` and ``polemass_length`` in ``__init__``,
@@ -574,17 +562,14 @@ class CartPole(_Env):
 
     @property
     def length(self):
-        """HALF the pole length l (m)."""
         return self._length
 
     @property
     def masscart(self):
-        """Cart mass m_c (kg)."""
         return self._masscart
 
     @property
     def masspole(self):
-        """Pole mass m_p (kg)."""
         return self._masspole
 
     @property
@@ -601,7 +586,6 @@ class CartPole(_Env):
     def polemass_length(self):
         """m_p l (kg m)."""
         return self._masspole * self._length
-
 
     def _transition(self, state, action):
         x, x_dot, theta, theta_dot = state

@@ -16,10 +16,8 @@ first (λ_a = λ_0); u^k_t = <s_t, θ_k> a projected state; x_(r) the r-th small
 array; ``rng`` takes what ``np.random.default_rng`` takes. Numpy only: copy it with test_smmotil.py and
 run ``python -m pytest --doctest-modules test_smmotil.py smmotil.py``.
 References (numbered as in the README)
-    [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations in Imitation
-        Learning via Optimal Transport. arXiv:2307.10810.
-    [2] S. Cohen, A. Terenin, Y. Pitcan, B. Amos, M. P. Deisenroth, K. S. S. Kumar. Sliced
-        multi-marginal optimal transport. NeurIPS 2021 (arXiv:2102.07115).
+    [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations ... arXiv:2307.10810.
+    [2] S. Cohen et al. Sliced multi-marginal optimal transport. NeurIPS 2021 (arXiv:2102.07115).
     [3] R. Dadashi, L. Hussenot, M. Geist, O. Pietquin. Primal Wasserstein imitation learning. ICLR 2021.
     [4] S. Kolouri, P. Pope, C. Martin, G. Rohde. Sliced Wasserstein auto-encoders. ICLR 2019.
     [5] N. Bonneel, J. Rabin, G. Peyré, H. Pfister. Sliced and Radon Wasserstein barycenters. JMIV 2015.
@@ -111,8 +109,7 @@ def _segments(cums):
 
     The merged breakpoints q cut (0, 1] into segments (q_{l-1}, q_l] of mass q_l − q_{l−1}; segment l
     couples, in each measure p, its atom at quantile level q_l: the first sorted atom with cumulative
-    weight >= q_l (POT's ``quantile_function``). Returns masses (R, L) and M ranks (R, L).
-    """
+    weight >= q_l (POT's ``quantile_function``). Returns masses (R, L) and M ranks (R, L)."""
     q = np.sort(np.concatenate(cums, axis=1), axis=1)  # (R, N) merged breakpoints
     masses = np.diff(q, axis=1, prepend=0.0)  # (R, N)
     keep = np.any(masses > 0, axis=0)  # tied breakpoints leave empty segments
@@ -515,7 +512,6 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
     Carlo) and applies :func:`cost_to_reward`; owning no random state, the function's rewards depend
     on the states and that ``rng`` only. SMMOTIL's costs are in SCOTIL's W2² units (over κ):
     ``smmotil_part="agent"`` is :func:`barycenter_w2_costs`; ``"tuple"`` adds the experts' spread.
-
     A coordinate constant in every expert (std <= STD_FLOOR) is left out of the cost, with a
     UserWarning: the experts show no spread to measure a gap against, and the floored std would
     turn an agent 0.01 off into a reward of exactly 0. The agent's value there earns nothing.
