@@ -225,9 +225,11 @@ def code_files(method):
     return [Path(__file__), *(Path(m.__file__) for m in modules)]
 
 
-def make_task(group, method, seed, config, expert_set=None, name=None):
+def make_task(group, method, seed, config, expert_set=None, name=None, code=None):
     """The sweep.Task of one run: its spec, the digests of its code, the arrays it saves.
-    `name` replaces the file-name prefix's group (a study's variant of a setting)."""
+    `name` replaces the file-name prefix's group (a study's variant of a setting); `code`
+    is ``sweep.code_digests(code_files(method))`` when a sweep has computed it once for
+    all its tasks (default: computed here)."""
     spec = run_spec(group, method, seed, config, expert_set)
     n, obs_dim = config.episodes, envs.make(spec["env"]).obs_dim
     arrays = {"return": ("float64", (n,)), "length": ("int64", (n,)), "seconds": ("float64", ())}
@@ -237,7 +239,8 @@ def make_task(group, method, seed, config, expert_set=None, name=None):
         arrays["greedy_lengths"] = ("int64", (len(GREEDY_SEEDS),))
     demos = None if expert_set is None or method not in METHODS else expert_set.states
     return sweep.Task(f"{name or group}__{method}__seed{seed:03d}", run_task, (spec, demos),
-                      spec, sweep.code_digests(code_files(method)), arrays)
+                      spec, sweep.code_digests(code_files(method)) if code is None else code,
+                      arrays)
 
 
 def final_score(config):
