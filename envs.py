@@ -22,12 +22,19 @@ arXiv:1606.01540. [13] Towers et al., Gymnasium, arXiv:2407.17032. [14] Barto, S
 Anderson, IEEE Trans. SMC 13(5):834-846, 1983.
 """
 
+import difflib
+import importlib.util
+import inspect
 import math
 import numbers
 import operator
 import sys
+import warnings
 
 import numpy as np
+
+PAPER_TORQUES = (-2.0, -1.0, 0.0, 1.0, 2.0)
+"""Pendulum's discrete torques (N m), one per action: the paper's discretisation for the DQN."""
 
 PENDULUM_VERSIONS = ("v0", "v1")
 """Pendulum integrator orders: "v0" of gym <= 0.20 [12] (the paper's), "v1" of Gymnasium [13]."""
@@ -92,6 +99,32 @@ def _checked_action(action, n, start=0):
         raise ValueError(f"action must be an integer in {range(start, start + n)}, "
                          f"got {action!r}")
     return operator.index(action)
+
+
+def _checked_torque(action, bound):
+    """``action`` as a Python float, if it is a shape-(1,) array-like of real numbers in
+    ``[-bound, bound]`` (what the continuous ``action_space`` contains; float32 kept exact)."""
+    x = np.asarray(action)
+    what = f"action must be a shape-(1,) array of one torque in [{-bound}, {bound}] (N m)"
+    if x.dtype.kind not in "iuf":
+        raise TypeError(f"{what}, got {action!r} of type {type(action).__name__}")
+    if x.shape != (1,) or not -bound <= x[0] <= bound:
+        raise ValueError(f"{what}, got {action!r}")
+    return float(x[0])
+
+
+def _check_derived(env, derived):
+    """Refuse parameters whose derived quantities overflow or vanish in float64: ``derived``
+    maps a property of ``env`` to the arguments it is computed from."""
+    for quantity, args in derived.items():
+        try:
+            value = getattr(env, quantity)
+        except ZeroDivisionError:   # a product of the parameters underflowed to 0
+            value = math.inf
+        if not math.isfinite(value) or value == 0.0:
+            given = ", ".join(f"{arg}={getattr(env, arg)!r}" for arg in args)
+            raise ValueError(f"{given} give {quantity} = {value!r}; expected parameters whose "
+                             f"{quantity} is a finite non-zero float64")
 
 
 def _generator(seed):
@@ -247,8 +280,13 @@ class _Env:
 
     @property
     def n_actions(self):
-        """``action_space.n``."""
+        """``action_space.n`` (Discrete actions only: AttributeError for a Box)."""
         return int(self.action_space.n)
+
+    def _checked_action(self, action):
+        """What ``_transition`` takes: the action index, by ``Discrete``'s rule."""
+        space = self.action_space
+        return _checked_action(action, int(space.n), int(space.start))
 
     @property
     def obs_dim(self):
@@ -292,13 +330,17 @@ class _Env:
     def step(self, action):
         """One time step: ``(obs, reward, terminated, truncated, info)``; ``truncated`` on step
         ``max_steps`` (Gymnasium's TimeLimit). After either flag, ``step`` raises RuntimeError
-        (Gymnasium only warns) until ``reset`` or a ``state`` assignment."""
-        action = _checked_action(action, self.n_actions)
+        (Gymnasium only warns) until ``reset`` or a ``state`` assignment; FloatingPointError
+        where the parameters would give a non-finite state."""
+        checked = self._checked_action(action)
         if self._ended is not None:
             raise RuntimeError(f"step(action={action!r}) called {self._ended}; call "
                                f"reset(seed=...) or assign env.state to start an episode")
-        self._state, reward, terminated = self._transition(self._state, action)
-        self._elapsed += 1
+        state, reward, terminated = self._transition(self._state, checked)
+        if not all(map(math.isfinite, state)):   # never a silent inf or nan observation
+            raise FloatingPointError(f"{self!r} stepped from {self._state} to the non-finite "
+                                     f"state {state}: these parameters overflow float64")
+        self._state, self._elapsed = state, self._elapsed + 1
         truncated = self._max_steps is not None and self._elapsed >= self._max_steps
         if terminated or truncated:
             how = "terminated" if terminated else "truncated"
@@ -319,10 +361,14 @@ class _Env:
     def render(self):
         """Draw the current state with ``draw``: for ``render_mode="rgb_array"`` return it as an
         (H, W, 3) uint8 frame, (W, H) = ``frame_size``; for "human" show it in a matplotlib
-        window for 1 / ``metadata["render_fps"]`` s and return None."""
+        window for 1 / ``metadata["render_fps"]`` s and return None. As Gymnasium's, without a
+        ``render_mode`` it warns and returns None. Where matplotlib's backend has no window (no
+        display: Agg), "human" warns once per figure and draws unshown and unpaced (Gymnasium's
+        pygame raises there)."""
         if self.render_mode is None:
-            raise RuntimeError(f"render() needs render_mode in {self.metadata['render_modes']} "
-                               f"at construction, got render_mode=None")
+            warnings.warn(f"render() does nothing with render_mode=None; construct the env with "
+                          f"render_mode in {self.metadata['render_modes']}", stacklevel=2)
+            return None
         if self._state is None:
             raise RuntimeError("render() called before reset(); call reset(seed=...) first")
         if self._figure is None:
@@ -330,6 +376,10 @@ class _Env:
             if self.render_mode == "human":
                 import matplotlib.pyplot as plt
                 self._figure = plt.figure(figsize=size, dpi=100)
+                if self._figure.canvas.required_interactive_framework is None:
+                    warnings.warn(f"render_mode='human' shows no window: matplotlib's backend "
+                                  f"{plt.get_backend()!r} has none (no display?); frames are "
+                                  f"drawn unshown, use render_mode='rgb_array'", stacklevel=2)
             else:
                 from matplotlib.backends.backend_agg import FigureCanvasAgg
                 from matplotlib.figure import Figure
@@ -337,8 +387,9 @@ class _Env:
             self._pose = self.draw(self._figure.add_axes((0.0, 0.0, 1.0, 1.0)))
         self._pose(self._observe(self._state))
         if self.render_mode == "human":
-            import matplotlib.pyplot as plt
-            plt.pause(1.0 / self.metadata["render_fps"])
+            if self._figure.canvas.required_interactive_framework is not None:   # a window
+                import matplotlib.pyplot as plt
+                plt.pause(1.0 / self.metadata["render_fps"])
             return None
         self._figure.canvas.draw()
         return np.array(self._figure.canvas.buffer_rgba())[:, :, :3]
@@ -349,6 +400,10 @@ class _Env:
             import matplotlib.pyplot as plt
             plt.close(self._figure)
         self._figure = self._pose = None
+
+    def __getstate__(self):
+        """For pickle and copy: all but the render figure, which ``render`` draws anew."""
+        return {**self.__dict__, "_figure": None, "_pose": None}
 
     @staticmethod
     def _frame(ax, xlim, ylim):
@@ -372,7 +427,8 @@ class Pendulum(_Env):
 
     Observation (float64; Gymnasium: float32), ``observation_space`` bounds: cos θ in [-1, 1],
     sin θ in [-1, 1], θ̇ (rad/s) in [-8, 8]. Actions: ``Discrete(len(torques))``, action i
-    applies u = clip(torques[i], -2, 2) N m (Gymnasium's is continuous; discrete for the DQN).
+    applies u = clip(torques[i], -2, 2) N m (discretised for the DQN, the paper's); with
+    ``continuous=True`` Gymnasium's ``Box(-2, 2, (1,))`` (float64 here), action [u].
     Dynamics: inertia m l²/3 about the pivot, gravity torque (m g l/2) sin θ, so
 
     .. math:: \ddot\theta = \frac{3g}{2l}\sin\theta + \frac{3}{m l^2}\,u
@@ -389,7 +445,8 @@ class Pendulum(_Env):
     Parameters (read-only; ``gravity_coefficient``, ``torque_coefficient`` follow them)
         length, mass : float, default 1.0 -- rod length l (m), mass m (kg); Table 1 experts.
         gravity : float, default 10.0 -- g (m/s²); Gymnasium's 10.0, not 9.81.
-        torques : sequence of float, default (-2.0, -1.0, 0.0, 1.0, 2.0) -- N m per action.
+        torques : sequence of float, default ``PAPER_TORQUES`` -- N m per discrete action.
+        continuous : bool, default False -- True: the action is the torque (no ``torques``).
         max_steps : int or None, default 200 -- truncation horizon (paper Table 2: 200).
         version : {"v1", "v0"}, default "v1" -- integrator order, see Dynamics.
         render_mode : {None, "rgb_array", "human"} -- what ``render`` does (both envs).
@@ -410,19 +467,28 @@ class Pendulum(_Env):
     speed_cost = 0.1            # weight of θ̇² in the cost
     torque_cost = 0.001         # weight of u² in the cost
     STATE_NAMES = ("theta", "theta_dot")
-    PARAMETERS = ("length", "mass", "gravity", "torques", "max_steps", "version")
+    PARAMETERS = ("length", "mass", "gravity", "torques", "continuous", "max_steps", "version")
 
-    def __init__(self, length=1.0, mass=1.0, gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, 2.0),
-                 max_steps=200, version="v1", render_mode=None):
+    def __init__(self, length=1.0, mass=1.0, gravity=10.0, torques=PAPER_TORQUES,
+                 continuous=False, max_steps=200, version="v1", render_mode=None):
         self._length = _finite("length", length, 0.0, "a finite positive number (m)")
         self._mass = _finite("mass", mass, 0.0, "a finite positive number (kg)")
         self._gravity = _finite("gravity", gravity, 0.0, "a finite positive number (m/s^2)")
-        self._torques = _finite_floats("torques", torques)
+        if not isinstance(continuous, (bool, np.bool_)):
+            raise TypeError(f"continuous must be a bool, got {continuous!r} of type "
+                            f"{type(continuous).__name__}")
+        if continuous and torques is not PAPER_TORQUES and torques is not None:
+            raise ValueError(f"torques must be left out (or None) with continuous=True, where "
+                             f"the action is the torque, got torques={torques!r}")
+        self._torques = None if continuous else _finite_floats("torques", torques)
         if not isinstance(version, str) or version not in PENDULUM_VERSIONS:
             raise ValueError(f"version must be one of {PENDULUM_VERSIONS}, got {version!r}")
         self._version = version
+        _check_derived(self, {"gravity_coefficient": ("gravity", "length"),
+                              "torque_coefficient": ("mass", "length")})
         super().__init__(max_steps, render_mode)
-        self.action_space = Discrete(len(self._torques))
+        self.action_space = (Box([-self.max_torque], [self.max_torque]) if continuous
+                             else Discrete(len(self._torques)))
         self.observation_space = Box([-1.0, -1.0, -self.max_speed], [1.0, 1.0, self.max_speed])
 
     @property
@@ -439,7 +505,12 @@ class Pendulum(_Env):
 
     @property
     def torques(self):
+        """The torque of each discrete action (N m); None where ``continuous``."""
         return self._torques
+
+    @property
+    def continuous(self):
+        return self._torques is None
 
     @property
     def version(self):
@@ -455,9 +526,15 @@ class Pendulum(_Env):
         """3/(m l²) (1/(kg m²)): θ̈ per N m, 1 / inertia."""
         return 3.0 / (self._mass * self._length**2)
 
-    def _transition(self, state, action):
+    def _checked_action(self, action):
+        """The torque u (N m) of ``action``: ``torques[action]``, or ``action[0]`` if continuous."""
+        if self.continuous:
+            return _checked_torque(action, self.max_torque)
+        return self._torques[super()._checked_action(action)]
+
+    def _transition(self, state, torque):
         theta, theta_dot = state
-        u = _clip(self._torques[action], -self.max_torque, self.max_torque)
+        u = _clip(torque, -self.max_torque, self.max_torque)
         wrapped = (theta + math.pi) % (2.0 * math.pi) - math.pi          # in [-π, π)
         # squares as ** (libm pow), as Gymnasium's Pendulum: x * x can differ in the last bit
         cost = wrapped**2 + self.speed_cost * theta_dot**2 + self.torque_cost * u**2
@@ -555,6 +632,8 @@ class CartPole(_Env):
         self._masscart = _finite("masscart", masscart, 0.0, "a finite positive number (kg)")
         self._masspole = _finite("masspole", masspole, 0.0, "a finite positive number (kg)")
         self._gravity = _finite("gravity", gravity, 0.0, "a finite positive number (m/s^2)")
+        _check_derived(self, {"total_mass": ("masscart", "masspole"),
+                              "polemass_length": ("masspole", "length")})
         super().__init__(max_steps, render_mode)
         self.action_space = Discrete(2)
         high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
@@ -645,7 +724,18 @@ def make(name, **params):
     classes = {"Pendulum": Pendulum, "CartPole": CartPole}
     if not isinstance(name, str) or name not in classes:
         raise ValueError(f"name must be one of {tuple(classes)}, got {name!r}")
+    _check_keywords(classes[name], params)
     return classes[name](**params)
+
+
+def _check_keywords(cls, params):
+    """Refuse a keyword that ``cls`` does not take, naming the ones it does."""
+    accepted = tuple(inspect.signature(cls).parameters)
+    for key in params:
+        if key not in accepted:
+            close = " or ".join(difflib.get_close_matches(key, accepted, n=2))
+            raise TypeError(f"{cls.__name__} got an unexpected keyword argument {key!r}"
+                            f"{f' (did you mean {close}?)' if close else ''}; it takes {accepted}")
 
 
 def expert_params(name, varied):
@@ -673,28 +763,82 @@ GYMNASIUM_IDS = {
 values of Gymnasium's CartPole-v1, Pendulum-v1 and gym's Pendulum-v0."""
 
 
-def register_gymnasium():
-    """Register ``GYMNASIUM_IDS`` with Gymnasium (imported here), each as a subclass of the
-    env and ``gymnasium.Env`` with Gymnasium's spaces; TimeLimit truncates (``max_steps=None``).
-    ``import envs`` calls it if Gymnasium is imported (``gymnasium.make("envs:...")`` has)."""
+def _gymnasium_class(base):
+    """``base`` and ``gymnasium.Env``, with Gymnasium's spaces (the same sets, float64 boxes)."""
     import gymnasium
 
-    def gymnasium_class(base):
-        class GymnasiumEnv(base, gymnasium.Env):
-            def __init__(self, **params):
-                super().__init__(**params)
-                space = self.observation_space
-                self.action_space = gymnasium.spaces.Discrete(self.action_space.n)
-                self.observation_space = gymnasium.spaces.Box(space.low, space.high,
-                                                              dtype=np.float64)
-        GymnasiumEnv.__name__, GymnasiumEnv.__doc__ = base.__name__, base.__doc__
-        return GymnasiumEnv
+    def space(ours):
+        if isinstance(ours, Discrete):
+            return gymnasium.spaces.Discrete(ours.n, start=ours.start)
+        return gymnasium.spaces.Box(ours.low, ours.high, dtype=np.float64)
 
+    class GymnasiumEnv(base, gymnasium.Env):
+        def __init__(self, **params):
+            _check_keywords(base, params)
+            super().__init__(**params)
+            self.action_space, self.observation_space = map(
+                space, (self.action_space, self.observation_space))
+    GymnasiumEnv.__name__ = GymnasiumEnv.__qualname__ = f"Gymnasium{base.__name__}"
+    GymnasiumEnv.__doc__ = base.__doc__
+    return GymnasiumEnv
+
+
+def __getattr__(name):
+    """``GymnasiumPendulum`` and ``GymnasiumCartPole``, the registered classes, are made on first
+    use (PEP 562's module ``__getattr__``): importing this file does not import Gymnasium, and
+    pickle and the registry's string entry points find them by name."""
+    bases = {"GymnasiumPendulum": Pendulum, "GymnasiumCartPole": CartPole}
+    if name not in bases:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    cls = globals()[name] = _gymnasium_class(bases[name])
+    return cls
+
+
+def register_gymnasium():
+    """Register ``GYMNASIUM_IDS`` with Gymnasium, entry points ``"envs:GymnasiumPendulum"`` and
+    ``"envs:GymnasiumCartPole"``; TimeLimit truncates (``max_steps=None``). It runs by itself
+    once both this file and Gymnasium are imported, in either order; again, it does nothing."""
+    import gymnasium
     for env_id, (base, params, steps, threshold) in GYMNASIUM_IDS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point=gymnasium_class(base), max_episode_steps=steps,
-                               reward_threshold=threshold, kwargs={**params, "max_steps": None})
+            gymnasium.register(env_id, entry_point=f"{__name__}:Gymnasium{base.__name__}",
+                               max_episode_steps=steps, reward_threshold=threshold,
+                               kwargs={**params, "max_steps": None})
 
 
-if "gymnasium" in sys.modules:    # gymnasium.make("envs:...") imports gymnasium, then envs
+class _RegisterOnGymnasiumImport:
+    """A finder on ``sys.meta_path`` that waits for ``import gymnasium``. Then it removes itself,
+    finds Gymnasium with the usual finders and returns its spec with the loader wrapped, so
+    that ``register_gymnasium()`` runs right after Gymnasium's own module has run. (Without it,
+    ``import envs`` then ``gymnasium.make("envs:...")`` would fail: the ``envs:`` prefix only
+    imports this file, which does nothing when it is imported already.)"""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "gymnasium":
+            return None                         # every other import: the usual finders
+        sys.meta_path.remove(self)              # once; and find_spec below must skip it
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _RegisteringLoader(spec.loader)
+        return spec
+
+
+class _RegisteringLoader:
+    """Gymnasium's own loader, then ``register_gymnasium()``."""
+
+    def __init__(self, loader):
+        self.loader = loader
+
+    def create_module(self, spec):
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module):
+        module.__spec__.loader = module.__loader__ = self.loader   # Gymnasium's, as usual
+        self.loader.exec_module(module)         # runs gymnasium/__init__.py
+        register_gymnasium()
+
+
+if "gymnasium" in sys.modules:    # imported already (gymnasium.make("envs:...") has)
     register_gymnasium()
+else:                             # or when it is, later
+    sys.meta_path.insert(0, _RegisterOnGymnasiumImport())

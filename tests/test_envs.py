@@ -11,6 +11,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 import envs
@@ -287,9 +288,9 @@ def test_gymnasium_check_env_passes_with_only_the_infinite_bound_warnings(env_id
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(gym.make(env_id, length=1.2).unwrapped)
-    # not counted: matplotlib's "non-interactive" (Agg), gym.make's "Pendulum-v0 is old"
+    # not counted: human mode's "no window" (no display here), gym.make's "Pendulum-v0 is old"
     messages = [str(w.message) for w in caught if w.category is not DeprecationWarning
-                and "non-interactive" not in str(w.message)]
+                and "shows no window" not in str(w.message)]
     expected = 2 if "CartPole" in env_id else 0   # x_dot, theta_dot unbounded, as Gymnasium's
     assert len(messages) == expected and all("infinity" in m for m in messages)
 
@@ -343,20 +344,24 @@ def test_gymnasium_wrappers_record_return_truncate_and_collect_frames():
 
 def test_register_gymnasium_registers_the_ids_once_with_gymnasiums_limits_and_spaces():
     gym = gymnasium()
-    entry = gym.spec(IDS[0]).entry_point
+    spec = gym.spec(IDS[0])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         envs.register_gymnasium()              # again: no warning, the registration stays
-    assert gym.spec(IDS[0]).entry_point is entry
+    assert gym.spec(IDS[0]) is spec
     for env_id in IDS:
         del gym.registry[env_id]               # registered again below, from scratch
     envs.register_gymnasium()
-    assert [(s.max_episode_steps, s.reward_threshold, s.kwargs) for s in map(gym.spec, IDS)] == [
-        (500, 475.0, {"max_steps": None}), (200, None, {"version": "v0", "max_steps": None}),
-        (200, None, {"version": "v1", "max_steps": None})]
+    assert [(s.entry_point, s.max_episode_steps, s.reward_threshold, s.kwargs)
+            for s in map(gym.spec, IDS)] == [
+        ("envs:GymnasiumCartPole", 500, 475.0, {"max_steps": None}),
+        ("envs:GymnasiumPendulum", 200, None, {"version": "v0", "max_steps": None}),
+        ("envs:GymnasiumPendulum", 200, None, {"version": "v1", "max_steps": None})]
     for env_id, cls in zip(IDS, (CartPole, Pendulum, Pendulum)):
         env, ours = gym.make(env_id).unwrapped, cls()
-        assert (type(env).__name__, type(env).__doc__) == (cls.__name__, cls.__doc__)
+        assert type(env) is getattr(envs, f"Gymnasium{cls.__name__}")   # a name pickle finds
+        assert (type(env).__qualname__, type(env).__doc__) == (f"Gymnasium{cls.__name__}",
+                                                               cls.__doc__)
         assert env.action_space == gym.spaces.Discrete(ours.n_actions)
         assert env.observation_space == gym.spaces.Box(
             ours.observation_space.low, ours.observation_space.high, dtype=np.float64)
@@ -377,6 +382,96 @@ def test_gymnasium_make_module_form_imports_and_registers_envs():
     code = ("import gymnasium; env = gymnasium.make('envs:smmotil/CartPole-v1', length=1.2); "
             "print(env.unwrapped.length, env.unwrapped.max_steps)")
     assert run_python(code).split() == ["1.2", "None"]
+
+
+@pytest.mark.parametrize("first", ["import envs; import gymnasium", "import gymnasium; import envs"])
+def test_gymnasium_make_and_pprint_registry_work_in_either_import_order(first):
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    code = (f"{first}; gymnasium.pprint_registry(); "
+            "print(gymnasium.make('envs:smmotil/Pendulum-v1', length=1.2).unwrapped.length)")
+    out = run_python(code)
+    assert all(env_id.split("/")[1] in out.split("===== smmotil =====")[1] for env_id in IDS)
+    assert out.split()[-1] == "1.2"
+
+
+def stepped(env, n, seed=0):
+    """``env`` reset with ``seed`` and stepped ``n`` times with sampled actions, mid-episode."""
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    for _ in range(n):
+        if any(env.step(env.action_space.sample())[2:4]):
+            env.reset()
+    return env
+
+
+def continue_from(env, n=30):
+    """Observations and rewards of ``n`` more steps (a reset if the episode ended)."""
+    out = []
+    for _ in range(n):
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        out.append((obs.tolist(), float(reward)))
+        if terminated or truncated:
+            out.append(env.reset()[0].tolist())
+    return out
+
+
+@pytest.mark.parametrize("env_id", IDS + ["continuous"])
+def test_pickled_stepped_env_continues_identically_and_its_spec_serialises(env_id):
+    gym = gymnasium()
+    import pickle
+    env = gym.make("smmotil/Pendulum-v1" if env_id == "continuous" else env_id,
+                   render_mode="rgb_array", length=1.2,
+                   **({"continuous": True} if env_id == "continuous" else {}))
+    stepped(env, 150).render()                      # a drawn figure is left out of the pickle
+    copy, plain = pickle.loads(pickle.dumps(env)), pickle.loads(pickle.dumps(env.unwrapped))
+    assert type(plain) is type(env.unwrapped) and plain.state == env.unwrapped.state
+    assert continue_from(copy) == continue_from(env)        # np_random's state went along
+    assert copy.render().shape == env.render().shape
+    spec = gym.envs.registration.EnvSpec.from_json(env.spec.to_json())
+    assert spec == env.spec and gym.make(spec).unwrapped.length == 1.2
+
+
+@pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
+def test_plain_envs_pickle_mid_episode_and_continue_identically(name):
+    import pickle
+    env = stepped(make(name, render_mode="rgb_array", max_steps=None), 40)
+    env.render()
+    copy = pickle.loads(pickle.dumps(env))
+    assert repr(copy) == repr(env) and continue_from(copy) == continue_from(env)
+
+
+def test_continuous_pendulum_equals_gymnasium_pendulum_v1_bit_for_bit_with_float64_torques():
+    gym = gymnasium()
+    for ours in (Pendulum(continuous=True), gym.make("smmotil/Pendulum-v1", continuous=True)):
+        theirs = gym.make("Pendulum-v1")
+        assert ours.action_space.shape == (1,) and ours.action_space.dtype == np.float64
+        np.testing.assert_array_equal(ours.action_space.high, theirs.action_space.high)
+        rng = np.random.default_rng(1)
+        for seed in range(3):
+            obs, their_obs = ours.reset(seed=seed)[0], theirs.reset(seed=seed)[0]
+            done = False
+            while not done:
+                assert obs.dtype == np.float64 and np.array_equal(obs.astype(np.float32),
+                                                                  their_obs)
+                action = rng.uniform(-2.0, 2.0, size=1)          # float64 torques
+                obs, reward, terminated, truncated, _ = ours.step(action)
+                their_obs, their_reward, *flags, _ = theirs.step(action)
+                assert reward == their_reward and [terminated, truncated] == flags
+                assert ours.unwrapped.state == tuple(theirs.unwrapped.state)
+                done = truncated
+
+
+def test_continuous_pendulum_with_float32_torques_rewards_within_1e_9_of_gymnasiums_per_step():
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    from gymnasium.envs.classic_control import PendulumEnv
+    ours, theirs, rng = Pendulum(continuous=True), PendulumEnv(), np.random.default_rng(0)
+    theirs.reset(seed=0)
+    gaps = []
+    for theta, theta_dot, u in rng.uniform((-9.0, -8.0, -2.0), (9.0, 8.0, 2.0), (2000, 3)):
+        action = np.array([u], dtype=np.float32)   # Gymnasium rounds its torque terms in float32
+        ours.state, theirs.state = (theta, theta_dot), np.array([theta, theta_dot])
+        gaps.append(abs(ours.step(action)[1] - float(theirs.step(action)[1])))
+    assert 0.0 < max(gaps) < 1e-9
 
 
 # ---- Seeding, episodes, state, parameters ----
@@ -488,9 +583,12 @@ def test_derived_quantities_follow_parameters():
 
 @pytest.mark.parametrize("name, params, text", [
     ("Pendulum", {}, "Pendulum(length=1.0, mass=1.0, gravity=10.0, torques=(-2.0, -1.0, 0.0, 1.0, "
-     "2.0), max_steps=200, version='v1')"),
+     "2.0), continuous=False, max_steps=200, version='v1')"),
     ("Pendulum", dict(length=0.5, gravity=0.5, max_steps=7, version="v0"), "Pendulum(length=0.5, "
-     "mass=1.0, gravity=0.5, torques=(-2.0, -1.0, 0.0, 1.0, 2.0), max_steps=7, version='v0')"),
+     "mass=1.0, gravity=0.5, torques=(-2.0, -1.0, 0.0, 1.0, 2.0), continuous=False, max_steps=7, "
+     "version='v0')"),
+    ("Pendulum", dict(continuous=True), "Pendulum(length=1.0, mass=1.0, gravity=10.0, "
+     "torques=None, continuous=True, max_steps=200, version='v1')"),
     ("CartPole", {}, "CartPole(length=0.5, masscart=1.0, masspole=0.1, gravity=9.8, "
      "max_steps=200)"),
     ("CartPole", dict(masspole=0.5, gravity=0.5, max_steps=None),
@@ -528,8 +626,8 @@ def test_render_rgb_array_frames_have_frame_size_and_follow_the_state_once_reset
     others = {"figure.dpi": 40, "figure.figsize": (2.0, 3.0), "lines.linewidth": 9.0,
               "lines.linestyle": ":", "lines.markersize": 20.0, "lines.solid_capstyle": "butt"}
     for name, state in (("Pendulum", (0.4, 0.0)), ("CartPole", (0.5, 0.0, 0.1, 0.0))):
-        with pytest.raises(RuntimeError, match=r"\brender_mode\b"):
-            started(name).render()
+        with pytest.warns(UserWarning, match=r"\brender_mode=None\b"):   # as Gymnasium's
+            assert started(name).render() is None
         with pytest.raises(RuntimeError, match=r"\breset\b"):
             make(name, render_mode="rgb_array").render()
         image = frame(name, state)
@@ -588,6 +686,8 @@ def test_cartpole_draw_puts_the_cart_at_x_and_the_pole_tip_2_l_away(length, x_ca
 
 @pytest.mark.parametrize("name, fps", [("Pendulum", 20), ("CartPole", 50)])
 def test_render_human_shows_reset_and_step_in_a_window_close_closes(name, fps, monkeypatch):
+    plt.switch_backend("agg")   # made a window backend below: its canvas names its GUI
+    monkeypatch.setattr(FigureCanvasAgg, "required_interactive_framework", "qt")
     pauses, before = [], set(plt.get_fignums())
     monkeypatch.setattr(plt, "pause", pauses.append)
     env = make(name, render_mode="human")
@@ -604,6 +704,19 @@ def test_render_human_shows_reset_and_step_in_a_window_close_closes(name, fps, m
     make(name, render_mode="human").close()            # nothing drawn: others stay open
     assert not plt.fignum_exists(number) and plt.fignum_exists(other.number)
     plt.close(other)
+
+
+def test_render_human_without_a_window_warns_once_and_does_not_wait(monkeypatch):
+    plt.switch_backend("agg")   # no display: Agg, whose canvas has no GUI
+    pauses = []
+    monkeypatch.setattr(plt, "pause", pauses.append)
+    env = make("CartPole", render_mode="human")
+    with pytest.warns(UserWarning, match="human") as caught:
+        env.reset(seed=0)
+        for _ in range(5):
+            env.step(0)
+    assert len(caught) == 1 and pauses == []
+    env.close()
 
 
 # ---- Bad input: the exception type, and a message naming the argument and the value given ----
@@ -659,6 +772,16 @@ BAD = [  # (call, exception, the argument named, its expectation's key term, the
     ("Box([1.0], [0.0])", V, "low", "low <= high", "[1.0]"),
     ("Box(0.0, 1.0)", V, "low", "vectors", "0.0"),
     ("setattr(Pendulum(), 'np_random', 3)", T, "np_random", "numpy.random.Generator", "3"),
+    ("Pendulum(continuous=1)", T, "continuous", "bool", "1"),
+    ("Pendulum(continuous=True, torques=(1.0,))", V, "torques", "continuous=True", "(1.0,)"),
+    ("started('Pendulum', continuous=True).step(2.5)", V, "action", "shape-(1,)", "2.5"),
+    ("started('Pendulum', continuous=True).step([2.5])", V, "action", "[-2.0, 2.0]", "[2.5]"),
+    ("started('Pendulum', continuous=True).step([nan])", V, "action", "[-2.0, 2.0]", "[nan]"),
+    ("started('Pendulum', continuous=True).step(['1'])", T, "action", "shape-(1,)", "['1']"),
+    ("CartPole(masscart=1e308, masspole=1e308)", V, "total_mass", "finite", "masscart=1e+308"),
+    ("CartPole(masspole=1e-200, length=1e-200)", V, "polemass_length", "non-zero", "1e-200"),
+    ("Pendulum(gravity=1e300, length=1e-10)", V, "gravity_coefficient", "finite", "1e+300"),
+    ("Pendulum(mass=1e-10, length=1e-150)", V, "torque_coefficient", "finite", "mass=1e-10"),
 ]
 NAMES = {"Pendulum": Pendulum, "CartPole": CartPole, "make": make, "np": np, "nan": math.nan,
          "inf": math.inf, "expert_params": expert_params, "started": started,
@@ -677,8 +800,25 @@ def test_bad_input_raises_naming_the_argument_what_it_expects_and_the_value_give
         eval(call, dict(NAMES))
     message = str(raised.value)
     assert says(message, argument) and says(message, expected) and given in message, message
-    if error is T and argument != "np_random":   # a TypeError also names the type given
+    if error is T and argument not in ("np_random", "action"):   # and the type given
         assert says(message, type(eval(given, dict(NAMES))).__name__), message
+
+
+def test_unknown_keyword_names_the_accepted_ones_and_the_closest():
+    for build in (lambda: make("CartPole", mass=1.0), lambda: envs.GymnasiumCartPole(mass=1.0)
+                  if pytest.importorskip("gymnasium", reason=GYM_REASON) else None):
+        with pytest.raises(TypeError, match=r"'mass' \(did you mean mass(cart|pole) or mass(pole|cart)\?\).*"
+                                            r"'length', 'masscart', 'masspole', 'gravity'"):
+            build()
+
+
+def test_a_step_that_would_give_a_non_finite_state_raises_naming_the_parameters():
+    env = started("CartPole", length=1e-300)         # each step multiplies θ̇ by ~1e300
+    with pytest.raises(FloatingPointError, match=r"length=1e-300.*non-finite"):
+        for _ in range(3):
+            env.step(1)
+    state = env.state
+    assert all(map(math.isfinite, state)) and env.elapsed_steps in (1, 2)   # left as it was
 
 
 @pytest.mark.parametrize("name, arg", PHYSICAL + [
