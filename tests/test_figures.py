@@ -1,5 +1,6 @@
 """Tests of figures.py: each plot draws what its saved dict holds and writes its PNG
-atomically (drawing is slow, so those tests are marked slow); `load_saved`'s messages."""
+atomically (drawing is slow, so those tests are marked slow); `load_saved`'s messages; the
+notebook's helpers (wrap breaks, parameter labels)."""
 
 import json
 
@@ -33,6 +34,24 @@ def test_a_json_of_other_code_is_loaded_with_a_note_naming_the_changed_file(tmp_
         assert ("mod.py changed" in capsys.readouterr().out) == note
 
 
+def test_an_angle_line_breaks_exactly_where_it_wraps_across_pi():
+    theta = [3.0, -3.0, -2.9, 3.1, 0.0, np.pi]       # steps: −6 and +6 wrap; −3.1 and π do not
+    broken, steps = figures.break_at_wraps(theta, np.arange(6))
+    nan = np.nan
+    assert np.array_equal(broken, [3.0, nan, -3.0, -2.9, nan, 3.1, 0.0, np.pi], equal_nan=True)
+    assert np.array_equal(steps, [0, nan, 1, 2, nan, 3, 4, 5], equal_nan=True)
+    with pytest.raises(ValueError, match=r"others of its shape.*\(3,\), \(2,\)"):
+        figures.break_at_wraps([0.0, 1.0, 2.0], [0, 1])
+
+
+def test_a_legend_names_each_parameter_by_its_symbol_and_unit():
+    assert figures.parameter_label("Pendulum", {"length": 0.3, "mass": 1.0}) == "l = 0.3 m, m = 1 kg"
+    assert figures.parameter_label("CartPole", {"masscart": 0.001}) == "m_c = 0.001 kg"
+    assert figures.PARAMETERS["CartPole", "length"][2] == "half the pole length"
+    with pytest.raises(ValueError, match="'CartPole' parameter 'mass'.*masscart"):
+        figures.parameter_label("CartPole", {"mass": 1.0})
+
+
 def _summary(settings=("pendulum-length", "cartpole-length", "cartpole-mass")):
     methods = {m: {"curve_mean": [float(i), float(i + 1), float(i + 3)],
                    "curve_std": [0.5, 0.5, 1.0]} for i, m in enumerate(figures.STYLE)}
@@ -51,11 +70,26 @@ def test_figure3_draws_each_run_kind_of_each_panel_and_writes_each_png(tmp_path)
     assert np.array_equal(lines[1].get_ydata(), [1.0, 2.0, 4.0])
     assert np.array_equal(lines[1].get_xdata(), [1, 2, 3])
     assert axes[0].get_ylabel() == "true return, moving mean (10 ep.)"
+    assert len(fig.legends) == 1 and not [ax for ax in fig.axes if ax.get_legend()]
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == [v[0] for v in figures.STYLE.values()]
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["figure3.png", "figure3_cartpole-length.png", "figure3_cartpole-mass.png",
                      "figure3_pendulum-length.png"]
     for p in tmp_path.iterdir():
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@slow
+def test_a_figure3_panel_whose_constant_reward_equals_the_true_reward_says_so_and_shows_both():
+    summary = _summary(("cartpole-length",))
+    methods = summary["settings"]["cartpole-length"]["methods"]
+    methods["constant"] = methods["true_reward_matched"]
+    (ax,) = figures.plot_figure3(summary).axes
+    setting, same = ax.get_title().split("\n")
+    assert setting == "cartpole-length" and sorted(same.split(" = ")) == [
+        "DQN on true reward, matched scale", "constant reward"]
+    z = {line.get_label(): line.get_zorder() for line in ax.get_lines()}
+    assert z["constant reward"] > z["DQN on true reward, matched scale"]
 
 
 @slow
@@ -66,16 +100,22 @@ def test_figure3_without_a_folder_writes_nothing(tmp_path, monkeypatch):
 
 
 @slow
-def test_the_sensitivity_forest_plot_marks_the_significant_cells(tmp_path):
-    cells = {"pendulum-length": {"default": {"difference": 2.0, "ci_low": 1.0, "ci_high": 3.0},
-                                 "beta=5": {"difference": 0.0, "ci_low": -1.0, "ci_high": 1.0}},
-             "cartpole-length": {"default": {"difference": -2.0, "ci_low": -3.0, "ci_high": -1.0}}}
-    study = {"choices": {"default": "", "beta=5": "", "Pendulum-v1": ""}, "cells": cells}
+def test_the_sensitivity_forest_plot_marks_the_significant_cells_and_has_no_empty_row(tmp_path):
+    two = {"default": {"difference": 2.0, "ci_low": 1.0, "ci_high": 3.0},
+           "beta=5": {"difference": 0.0, "ci_low": -1.0, "ci_high": 1.0}}
+    three = {**two, "Pendulum-v1": {"difference": 0.0, "ci_low": -1.0, "ci_high": 1.0}}
+    cells = {"pendulum-length": three, "pendulum-mass": three, "cartpole-length": two}
+    study = {"choices": {"default": "", "Pendulum-v1": "", "beta=5": ""}, "cells": cells,
+             "confidence": 0.95}
     fig = figures.plot_sensitivity(study, tmp_path)
-    assert [ax.get_title() for ax in fig.axes] == ["pendulum-length", "cartpole-length"]
-    assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["default", "beta=5", "Pendulum-v1"]
-    significant = [line for line in fig.axes[0].get_lines() if line.get_marker() == "o"]
-    assert [line.get_markerfacecolor() != "white" for line in significant] == [True, False]
+    assert [ax.get_title() for ax in fig.axes] == list(cells)
+    rows = [[t.get_text() for t in ax.get_yticklabels()] for ax in fig.axes]
+    assert rows == [["default", "Pendulum-v1", "beta=5"], ["", "", ""], ["default", "beta=5"]]
+    assert fig.axes[2].get_ylim() == (1.5, -0.5)                  # two rows, the first on top
+    points = [line for line in fig.axes[0].get_lines() if line.get_marker() == "o"]
+    assert [line.get_markerfacecolor() != "white" for line in points] == [True, False, False]
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["95 % interval excludes 0",
+                                                                  "95 % interval contains 0"]
     assert (tmp_path / "sensitivity.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -88,6 +128,14 @@ def test_the_targets_scatter_has_a_point_per_run(tmp_path):
     assert [len(c.get_offsets()) for c in ax.collections] == [2, 3]
     assert ax.get_lines()[0].get_xdata()[1] == 0.7  # the diagonal reaches the largest distance
     assert (tmp_path / "targets.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@slow
+def test_redraw_draws_the_pngs_of_the_json_saved_in_a_folder(tmp_path):
+    (tmp_path / "summary.json").write_text(json.dumps(_summary(("pendulum-length",))))
+    assert figures.redraw(tmp_path) == ["summary.json"]
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["figure3.png",
+                                                             "figure3_pendulum-length.png"]
 
 
 @slow
