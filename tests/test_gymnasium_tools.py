@@ -1,0 +1,86 @@
+"""Tests of envs.py and dqn_numpy.py with the tools a Gymnasium user already runs:
+Stable-Baselines3's checker, dqn_numpy.train on Gymnasium's action spaces, and the README's
+"With Gymnasium, Stable-Baselines3 and imitation" snippets, run as written."""
+
+import os
+import pathlib
+import re
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+import dqn_numpy
+import envs
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+GYM_REASON = "gymnasium is the test-only oracle for the Gymnasium API (pip install gymnasium)"
+SB3_REASON = "stable-baselines3 runs the README's learner (pip install -r requirements-dev.txt)"
+IDS = list(envs.GYMNASIUM_IDS)
+TABLE_1 = {"CartPole": {"masscart": 0.001}, "Pendulum": {"length": 1.7}}   # the extreme experts
+
+
+@pytest.mark.parametrize("env_id, params", [(env_id, params) for env_id in IDS for params in (
+    {}, TABLE_1[env_id[8:-3]])] + [(IDS[2], {"continuous": True, "mass": 0.1})], ids=str)
+def test_stable_baselines3_check_env_passes_with_only_its_advice_on_box_actions(env_id, params):
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    pytest.importorskip("stable_baselines3", reason=SB3_REASON)
+    from stable_baselines3.common.env_checker import check_env
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(gym.make(f"envs:{env_id}", **params))
+    messages = [str(w.message) for w in caught if "out of date" not in str(w.message)]
+    # a continuous Pendulum is advised a [-1, 1] float32 Box, as Gymnasium's own Pendulum-v1
+    advice = ["symmetric and normalized Box", "dtype float64"] if params.get("continuous") else []
+    assert len(messages) == len(advice) and all(a in m for a, m in zip(advice, messages))
+
+
+def gymnasium_pendulum(action_space, to_index):
+    """A 3-torque ``envs`` Pendulum seen by Gymnasium through ``action_space``, which
+    ``to_index`` maps to its actions 0, 1, 2; the actions it was given are in ``.given``."""
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    env = gym.make("envs:smmotil/Pendulum-v1", torques=(-2.0, 0.0, 2.0))
+    given = []
+    wrapped = gym.wrappers.TransformAction(
+        env, lambda a: given.append(a) or to_index(a), action_space=action_space)
+    wrapped.given = given
+    return wrapped
+
+
+def test_train_refuses_a_multibinary_action_space_naming_it():
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    env = gymnasium_pendulum(gym.spaces.MultiBinary(3), lambda a: int(np.sum(a)) % 3)
+    with pytest.raises(TypeError, match=r"MultiBinary\(3\)"):   # it has .n, but is not Discrete
+        dqn_numpy.train(env, dqn_numpy.DQNConfig(max_steps=5), episodes=1)
+
+
+def test_train_drives_a_discrete_space_with_a_start_through_all_its_actions():
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    env = gymnasium_pendulum(gym.spaces.Discrete(3, start=-1), lambda a: int(a) + 1)
+    config = dqn_numpy.DQNConfig(max_steps=20, learning_starts=10, eval_every=2, eval_episodes=1)
+    history, _ = dqn_numpy.train(env, config, episodes=2)
+    assert len(history["return"]) == 2 and sorted(set(map(int, env.given))) == [-1, 0, 1]
+
+
+def readme_section_code():
+    """The python blocks of the README's Gymnasium section, in order, joined."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## With Gymnasium, Stable-Baselines3 and imitation\n")[1].split("\n## ")[0]
+    return "\n".join(re.findall(r"```python\n(.*?)```", section, flags=re.S))
+
+
+@pytest.mark.slow
+def test_readme_gymnasium_and_stable_baselines3_snippets_run_as_written():
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    pytest.importorskip("stable_baselines3", reason=SB3_REASON)
+    code = readme_section_code()
+    assert "PPO(" in code and "make_vec_env(" in code and "imitation_reward_fn(" in code
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=180, check=True,   # one torch thread: the machine is shared
+                         env={**os.environ, "OMP_NUM_THREADS": "1"}).stdout.splitlines()
+    assert out[0] == "1.0 (400, 600, 3)"
+    lengths, shape = re.fullmatch(r"\[(.*)\] \((\d+),\)", out[-1]).groups()
+    lengths = [int(n) for n in lengths.split(", ")]
+    assert len(lengths) == 5 and min(lengths) >= 1 and int(shape) == lengths[0]
