@@ -15,7 +15,8 @@ position (m), l length (m; CartPole: HALF the pole), m, m_c, m_p masses (kg), g 
 
 Use: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then ``env.step(action)``; with
 Gymnasium installed, ``gymnasium.make("envs:smmotil/CartPole-v1", length=1.2)`` builds a real
-``gymnasium.Env`` (ids in ``GYMNASIUM_IDS``); importing this file never imports Gymnasium.
+``gymnasium.Env`` (ids in ``GYMNASIUM_IDS``), whichever of the two was imported first; importing
+this file never imports Gymnasium.
 Test: ``python -m pytest tests/test_envs.py envs.py``. References (numbered as in the README):
 [1] Sebag, Cohen, Deisenroth, arXiv:2307.10810. [12] Brockman et al., OpenAI Gym,
 arXiv:1606.01540. [13] Towers et al., Gymnasium, arXiv:2407.17032. [14] Barto, Sutton,
@@ -268,10 +269,8 @@ class _Env:
         self._state, self._elapsed, self._ended = None, 0, "before reset()"
         self._figure = self._pose = None                # render's figure, made on first use
 
-    @property
-    def max_steps(self):
-        """Truncation horizon (steps); None: never (TimeLimit's job)."""
-        return self._max_steps
+    max_steps = property(lambda self: self._max_steps,
+                         doc="Truncation horizon (steps); None: never (TimeLimit's job).")
 
     @property
     def elapsed_steps(self):
@@ -428,7 +427,11 @@ class Pendulum(_Env):
     Observation (float64; Gymnasium: float32), ``observation_space`` bounds: cos θ in [-1, 1],
     sin θ in [-1, 1], θ̇ (rad/s) in [-8, 8]. Actions: ``Discrete(len(torques))``, action i
     applies u = clip(torques[i], -2, 2) N m (discretised for the DQN, the paper's); with
-    ``continuous=True`` Gymnasium's ``Box(-2, 2, (1,))`` (float64 here), action [u].
+    ``continuous=True`` Gymnasium's ``Box(-2, 2, (1,))`` (float64 here), action [u]. Given the
+    same float64 torques, "v1" steps as Gymnasium's Pendulum-v1 bit for bit (states, rewards,
+    observations rounded to float32). Given a float32 torque, Gymnasium rounds its torque terms
+    in float32 (NumPy's promotion) and this step does not: rewards from one state differ by up
+    to 5.4e-10, θ̇ by 1.2e-8, so trajectories drift apart over an episode.
     Dynamics: inertia m l²/3 about the pivot, gravity torque (m g l/2) sin θ, so
 
     .. math:: \ddot\theta = \frac{3g}{2l}\sin\theta + \frac{3}{m l^2}\,u
@@ -491,30 +494,13 @@ class Pendulum(_Env):
                              else Discrete(len(self._torques)))
         self.observation_space = Box([-1.0, -1.0, -self.max_speed], [1.0, 1.0, self.max_speed])
 
-    @property
-    def length(self):
-        return self._length
-
-    @property
-    def mass(self):
-        return self._mass
-
-    @property
-    def gravity(self):
-        return self._gravity
-
-    @property
-    def torques(self):
-        """The torque of each discrete action (N m); None where ``continuous``."""
-        return self._torques
-
-    @property
-    def continuous(self):
-        return self._torques is None
-
-    @property
-    def version(self):
-        return self._version
+    length = property(lambda self: self._length)
+    mass = property(lambda self: self._mass)
+    gravity = property(lambda self: self._gravity)
+    torques = property(lambda self: self._torques,
+                       doc="The torque of each discrete action (N m); None where ``continuous``.")
+    continuous = property(lambda self: self._torques is None)
+    version = property(lambda self: self._version)
 
     @property
     def gravity_coefficient(self):
@@ -639,22 +625,10 @@ class CartPole(_Env):
         high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
         self.observation_space = Box(-np.array(high), high)
 
-    @property
-    def length(self):
-        return self._length
-
-    @property
-    def masscart(self):
-        return self._masscart
-
-    @property
-    def masspole(self):
-        return self._masspole
-
-    @property
-    def gravity(self):
-        """Gravitational acceleration g (m/s²)."""
-        return self._gravity
+    length = property(lambda self: self._length)
+    masscart = property(lambda self: self._masscart)
+    masspole = property(lambda self: self._masspole)
+    gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
 
     @property
     def total_mass(self):
@@ -808,8 +782,8 @@ def register_gymnasium():
 
 class _RegisterOnGymnasiumImport:
     """A finder on ``sys.meta_path`` that waits for ``import gymnasium``. Then it removes itself,
-    finds Gymnasium with the usual finders and returns its spec with the loader wrapped, so
-    that ``register_gymnasium()`` runs right after Gymnasium's own module has run. (Without it,
+    finds Gymnasium with the usual finders and stands in as the loader of its spec, so that
+    ``register_gymnasium()`` runs right after Gymnasium's own module has run. (Without it,
     ``import envs`` then ``gymnasium.make("envs:...")`` would fail: the ``envs:`` prefix only
     imports this file, which does nothing when it is imported already.)"""
 
@@ -819,15 +793,8 @@ class _RegisterOnGymnasiumImport:
         sys.meta_path.remove(self)              # once; and find_spec below must skip it
         spec = importlib.util.find_spec(name)
         if spec is not None and spec.loader is not None:
-            spec.loader = _RegisteringLoader(spec.loader)
+            self.loader, spec.loader = spec.loader, self
         return spec
-
-
-class _RegisteringLoader:
-    """Gymnasium's own loader, then ``register_gymnasium()``."""
-
-    def __init__(self, loader):
-        self.loader = loader
 
     def create_module(self, spec):
         return self.loader.create_module(spec)
