@@ -271,11 +271,7 @@ class _Env:
 
     max_steps = property(lambda self: self._max_steps,
                          doc="Truncation horizon (steps); None: never (TimeLimit's job).")
-
-    @property
-    def elapsed_steps(self):
-        """Steps taken in this episode."""
-        return self._elapsed
+    elapsed_steps = property(lambda self: self._elapsed, doc="Steps taken in this episode.")
 
     @property
     def n_actions(self):
@@ -287,15 +283,8 @@ class _Env:
         space = self.action_space
         return _checked_action(action, int(space.n), int(space.start))
 
-    @property
-    def obs_dim(self):
-        """Observation length."""
-        return self.observation_space.shape[0]
-
-    @property
-    def unwrapped(self):
-        """The env itself, under any wrappers."""
-        return self
+    obs_dim = property(lambda self: self.observation_space.shape[0], doc="Observation length.")
+    unwrapped = property(lambda self: self, doc="The env itself, under any wrappers.")
 
     @property
     def np_random(self):
