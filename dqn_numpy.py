@@ -46,7 +46,7 @@ class DQNConfig:
     hidden: tuple = (64, 64)
     """Widths of the ReLU hidden layers (not in the paper)."""
     lr: float = 1e-3
-    """Adam step size (paper: 1e-3)."""
+    """Adam step size, in (0, 1] (paper: 1e-3)."""
     gamma: float = 0.99
     """Discount factor γ (paper: 0.99)."""
     buffer_size: int = 2000
@@ -186,25 +186,26 @@ class Adam:
         self.m = np.zeros_like(params)                    # m_0 = 0
         self.v = np.zeros_like(params)                    # v_0 = 0
         self.t = 0
-        self._step = np.empty_like(params)                # scratch: the step, then lr m̂
-        self._root = np.empty_like(params)                # scratch: √v̂ + ε
+        self._tmp = np.empty_like(params)                 # scratch: g terms, then the step
 
     def step(self, grad):
         """One update of ``params`` from the gradient ``grad`` (same shape)."""
         self.t += 1
-        step, root = self._step, self._root               # in place: no temporaries per step
+        tmp = self._tmp                                   # in place: no temporaries per step
         self.m *= self.beta1
-        self.m += np.multiply(grad, 1.0 - self.beta1, out=step)    # m_t = β1 m_{t−1} + (1 − β1) g
+        self.m += np.multiply(grad, 1.0 - self.beta1, out=tmp)     # m_t = β1 m_{t−1} + (1 − β1) g
         self.v *= self.beta2
-        np.multiply(grad, 1.0 - self.beta2, out=step)
-        self.v += np.multiply(step, grad, out=step)                 # v_t = β2 v_{t−1} + (1 − β2) g²
-        np.divide(self.m, 1.0 - self.beta1 ** self.t, out=step)    # m̂_t (bias corrections:
-        np.divide(self.v, 1.0 - self.beta2 ** self.t, out=root)    # v̂_t   m_0 = v_0 = 0)
-        step *= self.lr
-        np.sqrt(root, out=root)
-        root += self.eps
-        step /= root
-        self.params -= step                                         # θ − lr m̂_t / (√v̂_t + ε)
+        np.multiply(grad, grad, out=tmp)
+        tmp *= 1.0 - self.beta2
+        self.v += tmp                                               # v_t = β2 v_{t−1} + (1 − β2) g²
+        # the bias corrections act on scalars: lr m̂_t / (√v̂_t + ε)
+        #   = (lr / (1 − β1ᵗ)) m_t / (√v_t / √(1 − β2ᵗ) + ε)
+        np.sqrt(self.v, out=tmp)
+        tmp *= 1.0 / math.sqrt(1.0 - self.beta2 ** self.t)
+        tmp += self.eps                                             # √v̂_t + ε
+        np.divide(self.m, tmp, out=tmp)
+        tmp *= self.lr / (1.0 - self.beta1 ** self.t)
+        self.params -= tmp                                          # θ − lr m̂_t / (√v̂_t + ε)
         # SPEED (subnormal flush): a dead unit's moments decay into subnormal floats, ~100x
         # slower on x86, and m stays there (β1·m rounds to m); zeroing moves θ ≤ lr·thr/ε.
         if self.flush_every and self.t % self.flush_every == 0:
@@ -232,6 +233,8 @@ class ReplayBuffer:
         self.reward = np.zeros(capacity, dtype)
         self.next_obs = np.zeros((capacity, obs_dim), dtype)
         self.terminated = np.zeros(capacity, dtype=bool)
+        self._uniforms = np.empty(0)                      # U[0, 1) draws not yet used
+        self._next = 0
 
     def add(self, obs, action, reward, next_obs, terminated):
         """Store n transitions in time order (arrays of leading dimension n)."""
@@ -247,8 +250,15 @@ class ReplayBuffer:
         """``batch_size`` transitions drawn uniformly with replacement: a dict of arrays."""
         if self.size == 0:
             raise ValueError("ReplayBuffer is empty (size=0): add transitions before sampling")
-        idx = self.rng.integers(0, self.size, batch_size)     # (B,) uniform on filled slots
-        return {name: getattr(self, name)[idx] for name in _FIELDS}
+        # SPEED (uniforms drawn in chunks): a Generator call costs more than the gathers, so
+        # one call serves 64 batches; slot = floor(u · size) with u ~ U[0, 1), below size
+        if self._next + batch_size > len(self._uniforms):
+            self._uniforms = self.rng.random(64 * batch_size)
+            self._next = 0
+        u = self._uniforms[self._next:self._next + batch_size]
+        self._next += batch_size
+        idx = (u * self.size).astype(np.intp)                  # (B,) uniform on filled slots
+        return {name: getattr(self, name).take(idx, axis=0) for name in _FIELDS}
 
     def stored(self):
         """The filled slots in slot order, a dict of arrays like ``sample``."""
@@ -275,12 +285,13 @@ class DQNAgent:
     name, spawned from ``SeedSequence(config.seed)`` here, the one seeding place; the agent
     uses "init", "explore", "replay", and `train` the others."""
 
-    def __init__(self, obs_dim, n_actions, config=None):
+    def __init__(self, obs_dim, n_actions, config=None, action_start=0):
         config = DQNConfig() if config is None else config
         if not isinstance(config, DQNConfig):
             raise TypeError(f"config must be a DQNConfig, got {type(config).__name__}")
         self.obs_dim = _check_int("obs_dim", obs_dim, 1)
         self.n_actions = _check_int("n_actions", n_actions, 1)
+        self.action_start = _check_int("action_start", action_start, -2**62)   # Discrete's start
         self.config = config
         children = np.random.SeedSequence(config.seed).spawn(len(_STREAMS))
         self.rngs = {name: np.random.default_rng(c) for name, c in zip(_STREAMS, children)}
@@ -301,19 +312,25 @@ class DQNAgent:
 
     def q_values(self, obs):
         """Q(obs, ·) (n_actions,) of one observation (obs_dim,)."""
-        q = self.online.forward(_check_obs("obs", obs, self.obs_dim)[None])[0]   # (A,)
-        if not np.isfinite(q).all():
-            raise FloatingPointError("Q-values are not finite: the weights have diverged")
+        x = np.asarray(obs, dtype=float)
+        if x.shape != (self.obs_dim,):
+            _check_obs("obs", obs, self.obs_dim)
+        q = self.online.forward(x[None])[0]                            # (A,)
+        if not math.isfinite(q.sum()):                   # a non-finite obs, or diverged weights
+            _check_obs("obs", obs, self.obs_dim)
+            raise FloatingPointError(f"Q-values are not finite: the weights have diverged "
+                                     f"(a smaller lr={self.config.lr!r} or reward_scale="
+                                     f"{self.config.reward_scale!r} may help)")
         return q
 
     def greedy_action(self, obs):
-        """argmax_a Q(obs, a), an int."""
-        return int(self.q_values(obs).argmax())
+        """argmax_a Q(obs, a), an int: the env's action, action_start + the index of Q."""
+        return self.action_start + int(self.q_values(obs).argmax())
 
     def act(self, obs, epsilon):
         """ε-greedy: a uniformly random action with probability ``epsilon``, else greedy."""
         if self.explore_rng.random() < epsilon:
-            return int(self.explore_rng.integers(self.n_actions))
+            return self.action_start + int(self.explore_rng.integers(self.n_actions))
         return self.greedy_action(obs)
 
     def update(self):
@@ -335,7 +352,8 @@ class DQNAgent:
         δ = Q(s, a) − y, and ρ is the Huber loss [10] of threshold κ = huber_delta, or δ²/2.
         y is a constant: no gradient flows through Q⁻ or Q(s', ·)."""
         cfg = self.config
-        rows = np.arange(len(batch["action"]))
+        B = len(batch["action"])
+        rows = np.arange(B)
         s2 = batch["next_obs"]
         q_next = self.target.forward(s2)                              # Q⁻(s', ·)   (B, A)
         if cfg.double_dqn:
@@ -344,18 +362,20 @@ class DQNAgent:
             a_star = q_next.argmax(axis=1)                            # max_a Q⁻(s', a)
         # no bootstrap on termination (1 − terminated = 0); a truncation (time limit) was
         # stored with terminated = False, so it bootstraps
-        y = batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * q_next[rows, a_star]
+        y = cfg.gamma * q_next[rows, a_star]
+        y[batch["terminated"]] = 0.0
+        y += batch["reward"]                                          # y (B,)
         q = self.online.forward(batch["obs"])                         # Q(s, ·) (B, A), last
         delta = q[rows, batch["action"]] - y                          # δ (B,)
         # ρ(δ) = c (δ − c/2) with c = ρ'(δ): Huber c = clip(δ, −κ, κ) gives δ²/2 for |δ| ≤ κ
         # and κ|δ| − κ²/2 beyond; mse c = δ gives δ²/2
         c = delta
         if cfg.loss == "huber":                                       # clip(δ, −κ, κ)
-            c = np.minimum(np.maximum(delta, -cfg.huber_delta), cfg.huber_delta)
+            c = np.clip(delta, -cfg.huber_delta, cfg.huber_delta)
+        loss = c @ (delta - 0.5 * c) / B                              # (1/B) Σ_i ρ(δ_i)
         dq = np.zeros_like(q)
-        dq[rows, batch["action"]] = c / len(rows)                     # dL/dQ(s, ·): a only
-        loss = c * (delta - 0.5 * c)                                  # ρ(δ_i)   (B,)
-        return float(loss.sum() / len(loss)), self.online.backward(dq)
+        dq[rows, batch["action"]] = c / B                             # dL/dQ(s, ·): a only
+        return float(loss), self.online.backward(dq)
 
     def save(self, path):
         """Write the weights and the config to an .npz archive (no pickle); return its path.
@@ -363,30 +383,43 @@ class DQNAgent:
         does; `load` applies the same rule, so ``save("x")`` and ``load("x")`` mean x.npz."""
         path = _npz_path(path)
         np.savez(path, online=self.online.params, target=self.target.params, obs_dim=self.obs_dim,
-                 n_actions=self.n_actions, config=json.dumps(dataclasses.asdict(self.config)))
+                 n_actions=self.n_actions, action_start=self.action_start,
+                 config=json.dumps(dataclasses.asdict(self.config)))
         return path
 
     @classmethod
     def load(cls, path):
-        """The agent written by ``save(path)`` (weights and config; empty replay, fresh Adam)."""
-        with np.load(_npz_path(path), allow_pickle=False) as z:
-            config = DQNConfig.from_dict(json.loads(str(z["config"])))
-            agent = cls(int(z["obs_dim"]), int(z["n_actions"]), config)
-            agent.online.params[...], agent.target.params[...] = z["online"], z["target"]
+        """The agent written by ``save(path)`` (weights and config; empty replay, fresh Adam);
+        a file that is not such an agent gets a ValueError naming it."""
+        path = _npz_path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                config = DQNConfig.from_dict(json.loads(str(z["config"])))
+                start = int(z["action_start"]) if "action_start" in z else 0
+                agent = cls(int(z["obs_dim"]), int(z["n_actions"]), config, start)
+                agent.online.params[...], agent.target.params[...] = z["online"], z["target"]
+        except FileNotFoundError:
+            raise
+        except Exception as e:                           # damaged, truncated, or another .npz
+            raise ValueError(f"path {str(path)!r} is not an agent written by DQNAgent.save "
+                             f"({type(e).__name__}: {e})") from None
         return agent
 
 
 def env_dims(env, name="env"):
     """(obs_dim, n_actions) of ``env``: its ``obs_dim``/``n_actions`` (envs.py) or its Gymnasium
-    spaces, a 1-D observation and a Discrete action space; errors blame the argument ``name``."""
+    spaces, a 1-D observation Box and a Discrete(n, start) action space (actions start..start+n−1,
+    ``action_space.start`` the agent's action_start in `train`); errors blame the argument ``name``."""
+    space = getattr(env, "action_space", None)
     if hasattr(env, "obs_dim") and hasattr(env, "n_actions"):
         return int(env.obs_dim), int(env.n_actions)
-    shape = getattr(getattr(env, "observation_space", None), "shape", None)
+    observations = getattr(env, "observation_space", None)
+    shape = getattr(observations, "shape", None)
     if shape is None or len(shape) != 1:
-        raise TypeError(f"{name} must have obs_dim and n_actions, or Gymnasium spaces with a "
-                        f"1-D observation space, got {env!r}")
-    space = getattr(env, "action_space", None)
-    if not hasattr(space, "n"):
+        raise TypeError(f"{name} must have obs_dim and n_actions, or Gymnasium spaces with a 1-D "
+                        f"observation Box (one env, not a vector env), got "
+                        f"{env if observations is None else observations!r}")
+    if "Discrete" not in [c.__name__ for c in type(space).__mro__]:
         raise TypeError(f"{name} must have a Discrete action space (the DQN picks one of n "
                         f"actions), got {space!r}: continuous actions (a Box) must be "
                         f"discretised first, as envs.Pendulum does with its torques")
@@ -447,13 +480,14 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     config = DQNConfig() if config is None else config     # DQNAgent checks its type
     episodes = _check_int("episodes", episodes, 1)
     _check_reward_fn(reward_fn)
-    dims = env_dims(env)
     eval_env = env if eval_env is None else eval_env
-    if env_dims(eval_env, "eval_env") != dims:
-        raise ValueError(f"eval_env must have the (obs_dim, n_actions) of env, {dims}, "
-                         f"got {env_dims(eval_env, 'eval_env')}")
-    obs_dim = dims[0]
-    agent = DQNAgent(obs_dim, dims[1], config)
+    dims = [(*env_dims(e, name), int(getattr(getattr(e, "action_space", None), "start", 0)))   # + Discrete's start
+            for e, name in ((env, "env"), (eval_env, "eval_env"))]
+    if dims[1] != dims[0]:
+        raise ValueError(f"eval_env must have the (obs_dim, n_actions, action start) of env, "
+                         f"{dims[0]}, got {dims[1]}")
+    obs_dim = dims[0][0]
+    agent = DQNAgent(obs_dim, dims[0][1], config, action_start=dims[0][2])
     rngs = agent.rngs
     T = config.max_steps
     # the same start states and reward draws at every evaluation: checkpoints compete alike
@@ -479,11 +513,17 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
             obs, env_rewards[t], terminated, truncated, _ = env.step(a)
             # advance the observation: the next step acts on s_{t+1}
             states[t + 1] = _check_obs("env observation", obs, obs_dim)
-            actions[t] = a
+            actions[t] = a - agent.action_start         # replay holds the index of Q
             steps += 1
             if agent.buffer.size >= max(config.learning_starts, config.batch_size) \
                     and steps % config.train_every == 0:
                 losses.append(agent.update())
+                if not math.isfinite(losses[-1]):
+                    r = np.abs(agent.buffer.reward[:agent.buffer.size]).max()
+                    raise FloatingPointError(
+                        f"the TD loss became {losses[-1]} at episode {ep}: the stored rewards "
+                        f"(max |r| {r:.3g}, reward_scale={config.reward_scale!r} applied) or "
+                        f"lr={config.lr!r} are too large")
             if terminated or truncated:
                 break
         n = t + 1
@@ -522,7 +562,7 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
 def _check_config(c):                                    # numpy scalars stored as int, float
     at_least_one = ("buffer_size", "batch_size", "max_steps", "train_every",
                     "target_update_every", "eval_episodes")
-    unit = {"gamma": "[0, 1]", "eps_start": "[0, 1]", "eps_end": "[0, 1]",
+    unit = {"gamma": "[0, 1]", "eps_start": "[0, 1]", "eps_end": "[0, 1]", "lr": "(0, 1]",
             "adam_beta1": "[0, 1)", "adam_beta2": "[0, 1)"}      # other floats: (0, inf)
     for f in dataclasses.fields(c):
         value = getattr(c, f.name)
@@ -554,7 +594,7 @@ def _check_int(name, value, minimum):
 
 
 _INTERVALS = {"(0, inf)": lambda v: v > 0, "[0, 1]": lambda v: 0 <= v <= 1,
-              "[0, 1)": lambda v: 0 <= v < 1}
+              "[0, 1)": lambda v: 0 <= v < 1, "(0, 1]": lambda v: 0 < v <= 1}
 
 
 def _check_real(name, value, interval):

@@ -333,7 +333,7 @@ def test_evaluations_play_eval_env_from_fixed_starts_and_keep_best_returns_the_b
     assert np.all((hist["eval_return"] >= 280) & (hist["eval_return"] <= 294))   # 7 steps
     hist, _ = dq.train(envs.Pendulum(), dataclasses.replace(cfg, max_steps=30), 3)
     assert len(set(hist["eval_return"].tolist())) == 1  # same weights, same start states
-    cfg = dq.DQNConfig(seed=4, learning_starts=100, eval_every=3, eval_episodes=3)
+    cfg = dq.DQNConfig(seed=0, learning_starts=100, eval_every=3, eval_episodes=3)
     hist, agent = dq.train(envs.CartPole(), cfg, episodes=15)
     scores = hist["eval_score"]
     best = hist["eval_episode"][len(scores) - 1 - np.argmax(scores[::-1])]   # last of the max
@@ -404,6 +404,25 @@ def test_save_then_load_gives_the_same_agent_under_the_npz_suffix_rule_without_p
         dq.DQNAgent.load(tmp_path / "x.npz")
 
 
+def test_load_names_a_damaged_or_foreign_file_and_keeps_the_action_start(tmp_path):
+    path = dq.DQNAgent(2, 3, action_start=-1).save(tmp_path / "a")
+    assert dq.DQNAgent.load(path).action_start == -1
+    path.write_bytes(path.read_bytes()[:100])                          # truncated
+    np.savez(tmp_path / "other.npz", weights=np.zeros(3))              # not an agent
+    for bad in (path, tmp_path / "other.npz"):
+        with pytest.raises(ValueError, match=re.escape(repr(str(bad)))):
+            dq.DQNAgent.load(bad)
+    with pytest.raises(FileNotFoundError):
+        dq.DQNAgent.load(tmp_path / "missing")
+
+
+def test_a_non_finite_td_loss_stops_training_naming_the_reward_scale_and_lr():
+    with pytest.raises(FloatingPointError, match=r"(?s)reward_scale=1\.0.*lr=0\.001"), \
+            np.errstate(over="ignore", invalid="ignore"):
+        _counter_run(10, episodes=30, learning_starts=20, batch_size=4,
+                     reward_fn=lambda s, rng: np.full(len(s), 1e308))
+
+
 def test_accepted_configs_hold_python_numbers_and_survive_asdict_json_and_save(tmp_path):
     cfg = dq.DQNConfig(seed=np.int64(3), lr=np.float32(0.5), hidden=(np.int32(8), 4),
                        gamma=np.float64(0.9), double_dqn=False, loss="mse")
@@ -454,7 +473,7 @@ def _gym_like(obs_shape, action_space=None, **attrs):
 
 
 def test_env_dims_reads_our_envs_and_gymnasium_spaces():
-    spaces = _gym_like((6,), SimpleNamespace(n=5), obs_dim=6)   # obs_dim alone: not our envs'
+    spaces = _gym_like((6,), envs.Discrete(5), obs_dim=6)   # obs_dim alone: not our envs'
     assert dq.env_dims(envs.Pendulum()) == (3, 5) and dq.env_dims(spaces) == (6, 5)
 
 
@@ -474,7 +493,7 @@ def test_a_discrete_gymnasium_env_trains_through_the_same_code_path_and_a_contin
     *[({name: 0}, ValueError) for name in ("buffer_size", "batch_size", "max_steps", "train_every",
                                            "target_update_every", "eval_episodes")],
     ({"seed": -1}, ValueError),
-    ({"lr": 0.0}, ValueError), ({"lr": math.inf}, ValueError), ({"gamma": math.nan}, ValueError),
+    ({"lr": 0.0}, ValueError), ({"lr": math.inf}, ValueError), ({"lr": 1e308}, ValueError), ({"gamma": math.nan}, ValueError),
     ({"gamma": 1.5}, ValueError), ({"eps_start": 1.5}, ValueError), ({"eps_end": -0.5}, ValueError),
     ({"adam_beta1": 1.0}, ValueError), ({"adam_beta2": 1.0}, ValueError),
     ({"lr": "0.1"}, TypeError), ({"reward_scale": True}, TypeError), ({"seed": True}, TypeError),
@@ -505,12 +524,13 @@ _BAD_CALLS = [
     (lambda: dq.evaluate(dq.DQNAgent(2, 3), _CounterEnv(), 0, 0), ValueError, "episodes", "0"),
     (lambda: dq.evaluate(dq.DQNAgent(2, 3), _CounterEnv(), 1, -1), ValueError, "seed", "-1"),
     (lambda: dq.env_dims(object()), TypeError, "env", "<object object"),
-    (lambda: dq.env_dims(_gym_like((8, 8), SimpleNamespace(n=5))), TypeError, "env", "(8, 8)"),
+    (lambda: dq.env_dims(_gym_like((8, 8), envs.Discrete(5))), TypeError, "env", "(8, 8)"),
     (lambda: dq.env_dims(_gym_like((6,))), TypeError, "env", "None"),
     (lambda: dq.env_dims(_gym_like((6,), SimpleNamespace(low=-2.0))), TypeError, "env", "low=-2."),
+    (lambda: dq.env_dims(_gym_like((6,), SimpleNamespace(n=3))), TypeError, "env", "namespace(n=3)"),
     (lambda: dq.train(_CounterEnv(), episodes=0), ValueError, "episodes", "0"),
     (lambda: dq.train(_CounterEnv(), config="fast"), TypeError, "config", "str"),
-    (lambda: dq.train(envs.CartPole(), eval_env=envs.Pendulum()), ValueError, "eval_env", "(3, 5)"),
+    (lambda: dq.train(envs.CartPole(), eval_env=envs.Pendulum()), ValueError, "eval_env", "(3, 5, 0)"),
     (lambda: dq.train(envs.CartPole(), eval_env=object()), TypeError, "eval_env", "<object object"),
     (lambda: _counter_run(reward_fn=3), TypeError, "reward_fn", "3"),
     (lambda: _counter_run(reward_fn=lambda s: s[:, 0]), TypeError, "reward_fn", "<lambda>"),
