@@ -8,9 +8,10 @@ result only when its spec is equal, the code it was computed with is unchanged, 
 array has its expected dtype and shape and is finite. docs/SWEEP.md (in the repository)
 describes the behaviour a user sees; tests/test_sweep.py checks each promise.
 
-    atomic_write, canonical, digest, code_digests     -- files and digests
-    Task, result_file, load_result, run_tasks         -- the saved-run cache
-    pool, lock, interruptible, stopping, Interrupted  -- pool, one sweep per folder, signals
+    atomic_write, SaveFailed, canonical, digest, code_digests  -- files and digests
+    Task, result_file, load_result, run_tasks                  -- the saved-run cache
+    pool, lock, interruptible, stopping, Interrupted           -- pool, one sweep per folder, signals
+    check_int, check_fits, check_writable, ...                 -- argument checks
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import logging
 import numbers
 import os
 import signal
@@ -41,19 +43,41 @@ TMP_SUFFIX = ".sweep-tmp"
 files this code ever removes from a user's folder (`lock`, after a killed sweep)."""
 
 
+class SaveFailed(RuntimeError):
+    """A file could not be written (a full disk, a file-size limit, its folder removed or
+    read-only, a folder where the file should be): the sweep stops at once, and every file
+    written before it is kept. `path` is the file, `cause` the system's reason."""
+
+    def __init__(self, path, cause, kept="every run and file saved before it is kept"):
+        super().__init__(f"cannot write {path}: {cause}; {kept}; run the same command "
+                         f"again to resume once the cause is fixed")
+        self.path, self.cause = Path(path), cause
+
+
+def _cause(err):
+    """An OSError's reason in words ("No space left on device"), without the path."""
+    return err.strerror or str(err) if isinstance(err, OSError) else str(err)
+
+
 def atomic_write(path, write):
     """`write(file)` into a temporary file in the same folder, then rename: a reader (or a
-    killed writer) never sees half a file."""
+    killed writer) never sees half a file. An OSError of the file system (not one raised
+    by `write` itself) is raised as SaveFailed naming `path`."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
+    except OSError as err:
+        raise SaveFailed(path, _cause(err)) from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
         os.chmod(tmp, 0o644)  # mkstemp makes it private; results are ordinary files
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as err:
+        with contextlib.suppress(OSError):  # the folder may be gone
             os.unlink(tmp)
+        if isinstance(err, OSError) and err.errno is not None:  # the disk, not `write`'s logic
+            raise SaveFailed(path, _cause(err)) from None
         raise
 
 
@@ -173,11 +197,20 @@ def load_result(path, task):
     return arrays, None
 
 
-def _why_stale(results_dir, task):
+def _saved_by_name(results_dir):
+    """{task name: its saved result files, newest first}, from one listing of the folder."""
+    found = {}
+    for entry in os.scandir(results_dir):
+        if entry.name.endswith(".npz") and "__" in entry.name and entry.is_file():
+            found.setdefault(entry.name.rsplit("__", 1)[0], []).append(
+                (entry.stat().st_mtime_ns, Path(entry.path)))
+    return {name: [p for _, p in sorted(files, reverse=True)] for name, files in found.items()}
+
+
+def _why_stale(older, task):
     """When a task's file is missing: the source files whose code changed since the most
-    recent result of the same spec was saved (e.g. "smmotil.py changed"), or None."""
-    older = sorted(Path(results_dir).glob(f"{task.name}__*.npz"),
-                   key=lambda p: p.stat().st_mtime_ns, reverse=True)
+    recent of `older` (its name's saved files, newest first) with the same spec was saved
+    (e.g. "smmotil.py changed"), or None."""
     for old in older:
         try:
             with np.load(old, allow_pickle=False) as f:
@@ -214,8 +247,11 @@ def run_tasks(tasks, results_dir, executor=None, workers=None, progress=print, s
     Interrupted
         On Ctrl-C or SIGTERM (inside `interruptible`): pending tasks are cancelled, the
         default pool's workers ended, and every finished result is already saved.
+    SaveFailed
+        At the first result that cannot be saved, the same way: its path, the cause, and
+        how many results are saved (they stay valid and are reused by the next call).
     """
-    results, todo, first = {}, {}, {}
+    results, todo, first, older = {}, {}, {}, None
     for key, task in tasks.items():
         path = result_file(results_dir, task)
         if path in first:  # two keys, one run (e.g. a study cell this run does not read)
@@ -226,7 +262,8 @@ def run_tasks(tasks, results_dir, executor=None, workers=None, progress=print, s
             results[key] = saved
             continue
         if reason == "missing":
-            reason = _why_stale(results_dir, task)
+            older = _saved_by_name(results_dir) if older is None else older
+            reason = _why_stale(older.get(task.name, ()), task)
         todo[key] = (task, reason)
     progress(f"{len(first)} runs: {len(first) - len(todo)} already saved, {len(todo)} to "
              f"compute, in {results_dir}")
@@ -249,7 +286,7 @@ def run_tasks(tasks, results_dir, executor=None, workers=None, progress=print, s
                  f"eta {elapsed / done * (len(todo) - done):.0f}s")
 
     def where():
-        n_saved = sum(path.exists() for path in first)
+        n_saved = sum(path.is_file() for path in first)
         return f"{n_saved} of {len(first)} runs are saved in {results_dir}"
 
     fresh, failures = execute({k: (t.fn, t.args) for k, t in todo.items()}, executor,
@@ -325,7 +362,8 @@ def execute(calls, executor, workers, on_result, progress, where):
     """Run `calls` (key -> (fn, args)) on `executor` (default: `pool(workers)` capped at the
     number of calls) and hand each success to `on_result(key, result)` in this process as
     it finishes; a crash is reported and the others go on. Returns (results, failures).
-    On a stop, raises Interrupted whose message includes `where()`."""
+    On a stop, raises Interrupted whose message includes `where()`; when `on_result`
+    raises SaveFailed, the same way (pending calls cancelled), with `where()` in it."""
     results, failures = {}, []
     if not calls:
         return results, failures
@@ -352,11 +390,13 @@ def execute(calls, executor, workers, on_result, progress, where):
                 continue
             results[key] = result
             on_result(key, result)
-    except KeyboardInterrupt as err:
+    except (KeyboardInterrupt, SaveFailed) as err:
         for fut in futures:
             fut.cancel()
         if getattr(executor, "ends_with_sweep", False):
             _end_pool(executor)
+        if isinstance(err, SaveFailed):
+            raise SaveFailed(err.path, err.cause, f"{where()} and kept") from None
         raise Interrupted(_signum(err), f"{where()}; run the same command again to "
                           f"resume") from None
     finally:
@@ -373,38 +413,46 @@ _HELD = set()
 
 
 @contextlib.contextmanager
-def lock(results_dir, progress=print):
-    """Hold `results_dir` for this process (an flock, released when the process dies);
-    a second sweep on it is refused with RuntimeError naming the holder's PID. Nested
-    calls in the process that holds it pass through."""
+def lock(folder, progress=print):
+    """Hold `folder` (a results or a figures dir) for this process: an flock on its
+    ``.sweep.lock``, released when the process dies. A second sweep on it is refused with
+    RuntimeError naming the folder and the holder's PID; a lock file that cannot be
+    written raises SaveFailed. Nested calls in the process that holds it pass through."""
     import fcntl
 
-    path = (Path(results_dir) / ".sweep.lock").resolve()
+    path = (Path(folder) / ".sweep.lock").resolve()
     if path in _HELD:  # this process holds it already (a study inside a locked command)
         yield
         return
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as err:
+        raise SaveFailed(path, _cause(err)) from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
-            raise RuntimeError(f"another sweep (process {holder}) is running in {results_dir}; "
-                               f"wait for it to finish or use another results dir") from None
+            raise RuntimeError(f"another sweep (process {holder}) is running in {folder}; "
+                               f"wait for it to finish or use another folder") from None
         left = os.pread(fd, 64, 0).decode(errors="replace").strip()
         if left:
-            progress(f"taking over the lock of {results_dir} left by process {left}, "
+            progress(f"taking over the lock of {folder} left by process {left}, "
                      f"which has ended")
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
-        for tmp in Path(results_dir).glob(f".*{TMP_SUFFIX}"):  # left by a killed sweep
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, str(os.getpid()).encode(), 0)
+        except OSError as err:
+            raise SaveFailed(path, _cause(err)) from None
+        for tmp in Path(folder).glob(f".*{TMP_SUFFIX}"):  # left by a killed sweep
             tmp.unlink()
         _HELD.add(path)
         try:
             yield
         finally:
             _HELD.discard(path)
-            os.ftruncate(fd, 0)  # only a killed process leaves its pid behind
+            with contextlib.suppress(OSError):  # the folder may be gone (the error is raised)
+                os.ftruncate(fd, 0)  # only a killed process leaves its pid behind
     finally:
         os.close(fd)
 
@@ -439,9 +487,10 @@ def _first_signal(signum, frame):
     """SIGINT/SIGTERM handler: raise KeyboardInterrupt(signum) once; any further signal
     exits at once with 128 + signum, without running Python code that could print.
 
-    From then on the process is ending, so an error in a background thread is not printed:
-    CPython's process pool, whose workers a group signal has killed, may find a future that
-    this process has just cancelled and raise InvalidStateError in its manager thread."""
+    From then on the process is ending, so neither an error in a background thread nor
+    a library's log line is printed: CPython's process pool, whose workers a group signal
+    has killed, may find a future that this process has just cancelled and raise
+    InvalidStateError in its manager thread; a Dask cluster closing logs its workers' ends."""
     def exit_now(second, _frame):
         os._exit(128 + second)
 
@@ -449,6 +498,7 @@ def _first_signal(signum, frame):
         signal.signal(s, exit_now)
     _STOP["signum"] = signum
     threading.excepthook = _quiet_thread
+    logging.disable(logging.CRITICAL)
     raise KeyboardInterrupt(signum)
 
 
@@ -474,9 +524,10 @@ def interruptible():
     `exit_code`. Used in the main thread of a command; the handlers stay installed after a
     stop, since the process is ending.
     """
-    _STOP["signum"] = None  # a new command (tests run several in one process)
-    if threading.excepthook is _quiet_thread:
-        threading.excepthook = threading.__excepthook__
+    if threading.excepthook is _quiet_thread:  # a new command (tests run several in one
+        threading.excepthook = threading.__excepthook__  # process): errors and logs again
+        logging.disable(logging.NOTSET)
+    _STOP["signum"] = None
     previous = {s: signal.signal(s, _first_signal) for s in _STOP_SIGNALS}
     stopped = False
     try:
@@ -505,6 +556,24 @@ def check_int(name, value, minimum):
     if value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
     return int(value)
+
+
+def memory_bytes():
+    """This machine's physical memory in bytes, or None where the system does not say."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_fits(names, needed, what):
+    """Refuse, before any work, what needs more than this machine's memory: ValueError
+    naming `names` (the arguments that set the size), `what` needs `needed` bytes."""
+    have = memory_bytes()
+    if have is not None and needed > have:
+        raise ValueError(f"{names}: {what} would need about {needed / 2**30:,.3g} GiB of "
+                         f"memory, more than this machine's {have / 2**30:,.3g} GiB; lower "
+                         f"{names}")
 
 
 def check_sweep_args(executor, progress, results_dir, figures_dir):

@@ -368,6 +368,7 @@ PENDULUM_5 = experts.random_expert_set("pendulum-length", 5)
     ("seeds", 0, ValueError, "0"), ("seeds", 2.0, TypeError, "2.0"), ("seeds", [1, -2], ValueError, "-2"),
     ("seeds", [0, 0, 1], ValueError, "[0, 0, 1]"), ("episodes", 2.5, TypeError, "2.5"),
     ("episodes", 1, ValueError, "(1)"),  # below the config's final_window
+    ("seeds", 10**18, ValueError, "GiB of memory"), ("episodes", 10**12, ValueError, "GiB"),
     ("config", {"episodes": 3}, TypeError, "dict"), ("progress", None, TypeError, "None"),
     ("executor", "pool", TypeError, "str"), ("results_dir", None, TypeError, "NoneType"),
     ("results_dir", "/dev/null/r", ValueError, "/dev/null/r"),  # cannot be written
@@ -389,6 +390,35 @@ def test_run_experiment_refuses_bad_arguments_before_any_run(tmp_path, monkeypat
     with raises_naming(error, name, shown):
         figure3.run_experiment(**args)
     assert not list(tmp_path.glob("*.npz")) and not (tmp_path / "summary.json").exists()
+
+
+@pytest.mark.parametrize("config, episodes, final_window, windows", [
+    (None, 5, None, (5, 5, 5)), (None, 400, None, (400, 30, 10)), (None, None, 7, (300, 7, 10)),
+    (None, 20, 8, (20, 8, 10)), (runs.ExperimentConfig(final_window=40), 50, None, (50, 40, 10)),
+    (TINY, 1, None, "final_window"), (None, 20, 21, "final_window"),  # chosen longer: refused
+    (runs.ExperimentConfig(moving_window=25), 20, None, "moving_window"),
+])
+def test_a_sweeps_default_windows_shorten_to_a_short_run_and_chosen_ones_do_not(
+        config, episodes, final_window, windows):
+    if isinstance(windows, str):
+        with pytest.raises(ValueError, match=rf"^{windows} must be <= episodes"):
+            figure3.sweep_config(config, episodes, final_window)
+        return
+    got = figure3.sweep_config(config, episodes, final_window)
+    assert (got.episodes, got.final_window, got.moving_window) == windows
+
+
+def test_run_experiment_with_few_episodes_and_the_default_config_shortens_its_windows(tmp_path):
+    summary = figure3.run_experiment(["pendulum-length"], ["random"], 1, episodes=5,
+                                     results_dir=tmp_path, progress=quiet, workers=1)
+    assert [summary["config"][k] for k in ("episodes", "final_window", "moving_window")] == [5] * 3
+
+
+def test_a_sweep_hashes_the_code_once_per_kind_of_run_not_once_per_run(tmp_path, monkeypatch):
+    hashed, real = [], sweep.code_digests
+    monkeypatch.setattr(sweep, "code_digests", lambda paths: hashed.append(paths) or real(paths))
+    sweep_of(tmp_path, seeds=3)  # 9 runs of 3 kinds, then the summary's record
+    assert len(hashed) == 4
 
 
 def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, monkeypatch):

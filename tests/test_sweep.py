@@ -323,6 +323,49 @@ def test_a_held_folder_is_refused_naming_the_holder_and_taken_over_once_it_died(
     assert (tmp_path / ".sweep.lock").read_text() == ""
 
 
+# --- A file that cannot be written stops the sweep at once -----------------------------
+@pytest.mark.parametrize("block, cause", [
+    (lambda path: path.mkdir(), "Is a directory"),                  # a folder in its place
+    (lambda path: path.parent.rmdir(), "No such file or directory"),  # its folder removed
+])
+def test_a_file_that_cannot_be_written_raises_save_failed_naming_it_and_the_cause(
+        tmp_path, block, cause):
+    path = tmp_path / "sub" / "a.npz"
+    path.parent.mkdir()
+    block(path)
+    with pytest.raises(sweep.SaveFailed, match=rf"{re.escape(str(path))}: {cause}; every run and "):
+        sweep.atomic_write(path, lambda f: f.write(b"new"))
+    assert not list(tmp_path.rglob(f"*{sweep.TMP_SUFFIX}"))
+    if cause == "Is a directory":  # the lock file too
+        path.rename(tmp_path / "sub" / ".sweep.lock")
+        with pytest.raises(sweep.SaveFailed, match=r"\.sweep\.lock: Is a directory"):
+            with sweep.lock(tmp_path / "sub"):
+                pass
+
+
+def test_the_first_run_that_cannot_be_saved_stops_the_sweep_and_the_saved_runs_are_reused(
+        tmp_path):
+    tasks = {i: _toy_task(f"t{i}", value=float(i)) for i in range(3)}
+    blocked = sweep.result_file(tmp_path, tasks[1])
+    blocked.mkdir()  # a folder where t1's file goes
+    with pytest.raises(sweep.SaveFailed) as info:
+        _run(tasks, tmp_path)
+    assert str(info.value).startswith(f"cannot write {blocked}: Is a directory; 1 of 3 runs "
+                                      f"are saved in {tmp_path} and kept; run the same command")
+    assert not sweep.result_file(tmp_path, tasks[2]).exists()  # not computed after the failure
+    blocked.rmdir()
+    _, _, computed, lines = _run(tasks, tmp_path)
+    assert computed == 2 and lines[0] == f"3 runs: 1 already saved, 2 to compute, in {tmp_path}"
+
+
+def test_check_fits_refuses_more_than_the_machines_memory_naming_the_arguments():
+    have = sweep.memory_bytes()
+    assert have is None or have > 2**20
+    sweep.check_fits("--seeds", 2**20, "the runs")
+    with pytest.raises(ValueError, match=r"^--seeds: the runs would need about 9\.66e\+09 GiB"):
+        sweep.check_fits("--seeds", 9 * 2**60, "the runs")
+
+
 # --- One way to stop -------------------------------------------------------------------
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_names_the_signal_and_has_the_shells_exit_code(signum, code):
@@ -401,6 +444,13 @@ def hold(folder, kind):  # a long run that first leaves its pid; a "deaf" one ig
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
     Path(folder, f"{kind}.{os.getpid()}").touch()
     time.sleep(60)
+def size(folder, n, seconds=0.0):  # n numbers after `seconds` of work; a long run leaves its pid
+    import numpy as np
+    Path(folder, f"{'long' if seconds > 10 else 'ran'}.{os.getpid()}").touch()
+    end = time.time() + seconds
+    while time.time() < end:
+        pass
+    return {"x": np.ones(n)}
 if __name__ == "__main__":
     mode, folder = sys.argv[1], Path(sys.argv[2])
     if mode == "orphan":  # a busy pool worker when this process is killed
@@ -411,8 +461,21 @@ if __name__ == "__main__":
             if mode == "sweep":  # two workers busy, one run pending
                 sweep.run_tasks({k: sweep.Task(k, hold, (folder, k), {}, {}, {})
                                  for k in ("plain", "deaf", "pending")}, folder, workers=2)
+            if mode == "full":  # a small result saved, a large one too large, a long one
+                sweep.run_tasks({k: sweep.Task(k, size, (folder, *a), {}, {}, {}) for k, a
+                                 in (("small", (10,)), ("large", (10**5,)), ("long", (1, 60.0)))}, folder,
+                                workers=1)
+            if mode == "dask":  # runs on a cluster whose workers are threads of this process
+                from distributed import Client, LocalCluster
+                with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=":0") as cluster, Client(cluster) as client:
+                    sweep.run_tasks({k: sweep.Task(k, size, (folder, 10, 2.0), {}, {}, {})
+                                     for k in "abcdefgh"}, folder, client.get_executor())
             (folder / "ready").touch()
             time.sleep(60)
+    except sweep.SaveFailed as failed:
+        print(failed, file=sys.stderr)
+        sys.exit(1)
     except sweep.Interrupted as stop:
         print(stop, file=sys.stderr)
         if mode == "twice":  # still ending when a second signal comes
@@ -424,13 +487,18 @@ LINUX = pytest.mark.skipif(sys.platform != "linux", reason="reads processes from
 
 
 @contextlib.contextmanager
-def _child(folder, mode):
-    """CHILD, a small sweep, in its own session, all of which is killed at the end."""
+def _child(folder, mode, file_size=None):
+    """CHILD, a small sweep, in its own session, all of which is killed at the end;
+    `file_size`: the largest file it may write (RLIMIT_FSIZE, a full disk for one file)."""
+    import resource
+
     (folder / "child.py").write_text(CHILD)
+    limit = (lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (file_size,) * 2)) if file_size \
+        else None
     proc = subprocess.Popen([sys.executable, str(folder / "child.py"), mode, str(folder)],
                             env=dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1])),
                             start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=limit)
     try:
         yield proc
     finally:
@@ -486,6 +554,35 @@ def test_a_stop_ends_the_running_workers_even_one_deaf_to_sigterm(tmp_path, sign
     assert err == (f"interrupted ({signal.Signals(signum).name}): 0 of 3 runs are saved in "
                    f"{tmp_path}; run the same command again to resume\n")
     assert not _pids(tmp_path, "pending")  # cancelled before it started
+
+
+@LINUX
+@pytest.mark.slow
+def test_a_full_disk_stops_the_sweep_at_once_ends_the_pool_and_keeps_the_saved_run(tmp_path):
+    with _child(tmp_path, "full", file_size=100_000) as proc:  # the large result: 800 kB
+        begin = time.monotonic()
+        _, err = proc.communicate(timeout=30)
+        assert time.monotonic() - begin < 20  # not after the long run's 60 s
+        assert all(_wait_for(lambda: not _alive(pid), 5) for pid in _pids(tmp_path, "long"))
+    large = sweep.result_file(tmp_path, sweep.Task("large", None, (), {}, {}, {}))
+    assert proc.returncode == 1 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"cannot write {large}: File too large; 1 of 3 runs are saved in "
+                          f"{tmp_path} and kept"), err
+    small = sweep.Task("small", None, (), {}, {}, {"x": ("float64", (10,))})
+    assert sweep.load_result(sweep.result_file(tmp_path, small), small)[1] is None
+
+
+@LINUX
+@pytest.mark.slow
+def test_a_stop_of_a_sweep_on_a_dask_cluster_in_the_process_prints_only_its_line(tmp_path):
+    pytest.importorskip("distributed", reason="Dask's distributed runs the cluster")
+    with _child(tmp_path, "dask") as proc:
+        assert _wait_for(lambda: _pids(tmp_path, "ran"), 60), "the cluster did not start"
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C, while runs are running and waiting
+        _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and err.count("\n") == 1, err
+    assert re.fullmatch(r"interrupted \(SIGINT\): \d of 8 runs are saved in .*\n", err), err
 
 
 @LINUX
