@@ -554,8 +554,8 @@ def test_a_bad_argument_raises_naming_it_and_its_value(call, exc, argument, show
 @pytest.mark.parametrize("name,episodes,untrained_below,bar", [("CartPole", 100, 40.0, 120.0),
                                                                ("Pendulum", 40, -1000.0, -500.0)])
 def test_the_default_dqn_learns_in_a_few_episodes(name, episodes, untrained_below, bar):
-    # greedy mean return, measured (seed 0): CartPole 181.2 after 100 episodes (untrained 9.6),
-    # Pendulum −192.4 after 40 (untrained −1510.5; a random policy about −1185)
+    # greedy mean return, measured (seed 0): CartPole 182.1 after 100 episodes (untrained 9.6),
+    # Pendulum −172.4 after 40 (untrained −1510.5; a random policy about −1185)
     cfg = dq.DQNConfig(seed=0)
     untrained = dq.DQNAgent(*dq.env_dims(envs.make(name)), cfg)   # the same initial weights
     assert dq.evaluate(untrained, envs.make(name), 10, seed=123).mean() < untrained_below
