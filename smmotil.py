@@ -11,10 +11,11 @@ Paper map, in file order (equation -> function)
     Sec. 3.2  barycenter identity                  barycenter_w2_costs
     Sec. 3.3  cost -> reward, states, reward_fn    cost_to_reward, Standardizer, imitation_reward_fn
 Notation: θ (K, d) unit directions (K slices, paper 50); agent states s_1..s_n; expert p has T_p states
-(paper T = 200, P = 5), each of mass 1/T_p; λ_0..λ_P on the simplex weigh the P + 1 measures, agent
-first (λ_a = λ_0); u^k_t = <s_t, θ_k> a projected state; x_(r) the r-th smallest value of a sample. Any real dtype is computed in float64; a list of trajectories may be one (P, T, d)
-array; ``rng`` takes what ``np.random.default_rng`` takes. Numpy only: copy it with test_smmotil.py and
-run ``python -m pytest --doctest-modules test_smmotil.py smmotil.py``.
+(paper T = 200, P = 5), each of mass 1/T_p; measures μ^a (agent), μ_1..μ_P weighed by λ_0..λ_P on the
+simplex, agent first (λ_a = λ_0); θ_k#μ is μ projected on θ_k; u^k_t = <s_t, θ_k> a projected state;
+x_(r) the r-th smallest value of a sample. Any real dtype is computed in float64; a list of trajectories
+may be one (P, T, d) array; ``rng`` takes what ``np.random.default_rng`` takes. Numpy only: copy it with
+test_smmotil.py and run ``python -m pytest --doctest-modules test_smmotil.py smmotil.py``.
 References (numbered as in the README)
     [1] I. Sebag, S. Cohen, M. P. Deisenroth. On Combining Expert Demonstrations ... arXiv:2307.10810.
     [2] S. Cohen et al. Sliced multi-marginal optimal transport. NeurIPS 2021 (arXiv:2102.07115).
@@ -45,10 +46,9 @@ _CHUNK = 2**20
 
 # ---- Eq. (1), (2), (5): sliced W2 and the SCOTIL cost -----------------------------------
 def sample_directions(K, d, rng):
-    r"""K directions i.i.d. uniform on :math:`S^{d-1}`, as (K, d) unit rows: the nodes of Eq. (1), (4).
+    """K directions i.i.d. uniform on the sphere S^(d−1), as (K, d) unit rows: the nodes of Eq. (1), (4).
 
-    :math:`\theta_k = g_k / \lVert g_k\rVert`, :math:`g_k \sim \mathcal N(0, I_d)` (rotation invariant,
-    so :math:`\theta_k` is uniform [4, 5]). Fresh directions per call: an unbiased estimate.
+    θ_k = g_k/‖g_k‖, g_k ~ N(0, I_d), is uniform by rotation invariance [4, 5]; fresh per call: unbiased.
 
     Parameters
     ----------
@@ -67,13 +67,12 @@ def sample_directions(K, d, rng):
 
 
 def w2_1d_costs(x, y, x_weights=None, y_weights=None):
-    r"""Per-atom share of the squared 2-Wasserstein distance between two 1D measures, batched.
+    """Per-atom share of the squared 2-Wasserstein distance between two 1D measures, batched.
 
-    For :math:`\mu = \sum_i a_i\delta_{x_i}`, :math:`\nu = \sum_j b_j\delta_{y_j}` with cumulative weights
-    :math:`A_i, B_j` of the sorted atoms, the monotone (north-west-corner) plan :math:`\pi_{(i)(j)} =
-    \max(0, \min(A_i, B_j) - \max(A_{i-1}, B_{j-1}))` is optimal (in 1D sorting is optimal for every
-    convex cost of x − y), and atom :math:`x_i` gets :math:`c_i = \sum_j \pi_{ij} (x_i - y_j)^2`, so
-    :math:`\sum_i c_i = W_2^2(\mu, \nu)`. Paper Eq. (2) is the case of equal sizes and uniform weights.
+    For μ = Σ_i a_i δ(x_i), ν = Σ_j b_j δ(y_j) and A_i, B_j the cumulative weights of the sorted atoms,
+    the monotone (north-west-corner) plan π_(i)(j) = max(0, min(A_i, B_j) − max(A_{i−1}, B_{j−1})) is
+    optimal (in 1D sorting is optimal for every convex cost of x − y), and atom x_i gets
+    c_i = Σ_j π_ij (x_i − y_j)², so Σ_i c_i = W2²(μ, ν). Paper Eq. (2): equal sizes, uniform weights.
 
     Parameters
     ----------
@@ -81,7 +80,7 @@ def w2_1d_costs(x, y, x_weights=None, y_weights=None):
     x_weights, y_weights : array_like, shapes (n,) and (m,), optional; uniform if both None.
     Returns
     -------
-    costs : ndarray, shape of ``x``; the last-axis sum is :math:`W_2^2` (POT's ``ot.emd2_1d`` [6]).
+    costs : ndarray, shape of ``x``; the last-axis sum is W2² (POT's ``ot.emd2_1d`` [6]).
     Examples
     --------
     >>> rng = np.random.default_rng(0)
@@ -136,18 +135,16 @@ def _to_atoms(seg, atoms, n):
 
 
 def _direction_blocks(theta, clouds):
-    """θ (K, d) in blocks of rows whose projections of all `clouds` hold about _CHUNK values at
-    most, so memory stays bounded for long trajectories (the paper's sizes: one block)."""
+    """θ (K, d) in row blocks whose projections of all `clouds` hold ≤ ~_CHUNK values (paper: one block)."""
     step = max(1, _CHUNK // (len(clouds) * sum(len(c) for c in clouds)))  # directions per block
     return [theta[k:k + step] for k in range(0, len(theta), step)]
 
 
 def sliced_w2_squared(agent, expert, theta):
-    r"""Monte Carlo squared sliced 2-Wasserstein distance :math:`\widehat{SW}_2^2` (a float, no root).
+    """Monte Carlo squared sliced 2-Wasserstein distance SW2² (a float, no square root).
 
-    :math:`\widehat{SW}_2^2(\mu, \nu) = \frac1K \sum_k W_2^2(\theta_k\#\mu, \theta_k\#\nu)`: paper Eq. (1)
-    over the K given directions, each :math:`W_2^2` the sum of :func:`w2_1d_costs` of the projections.
-    POT's ``ot.sliced_wasserstein_distance(X, Y, projections=theta.T, p=2)`` is its square root [6].
+    SW2²(μ, ν) ≈ (1/K) Σ_k W2²(θ_k#μ, θ_k#ν), paper Eq. (1), each W2² the sum of w2_1d_costs. POT's
+    ``ot.sliced_wasserstein_distance(X, Y, projections=theta.T, p=2)`` is its square root [6].
 
     Parameters
     ----------
@@ -169,23 +166,20 @@ def sliced_w2_squared(agent, expert, theta):
 
 
 def sliced_w2_costs(agent, expert, theta):
-    r"""SCOTIL per-state cost: each agent state's share of the Monte Carlo :math:`\widehat{SW}_2^2`.
+    """SCOTIL per-state cost: each agent state's share of the Monte Carlo SW2².
 
-    :math:`c_t = \frac1K \sum_k c^{(k)}_t` with :math:`c^{(k)}_t` the :func:`w2_1d_costs` of :math:`u^k_t =
-    \langle s_t, \theta_k\rangle` against the projected expert atoms (for n = m, :math:`\frac1n (u^k_t -
-    v^k_{(\rho_k(t))})^2`, :math:`\rho_k(t)` the rank of :math:`u^k_t`): :math:`\sum_t c_t = \widehat{SW}_2^2`.
-
-    Paper Eq. (5), corrected: the gap is squared (the paper's :math:`|\cdot|` sums to SW1, not
-    SW2²); each term carries the atom mass 1/n (without it the sum is n·SW2²); the matched
-    expert index depends on the direction, :math:`\eta_{k,t}`, not :math:`\eta_{p,t}`.
+    c_t = (1/K) Σ_k c^k_t, c^k_t the w2_1d_costs of u^k_t against the projected expert atoms v^k
+    (n = m: (u^k_t − v^k_(ρ))²/n, ρ the rank of u^k_t), so Σ_t c_t = sliced_w2_squared(agent, ...).
+    Paper Eq. (5), corrected: the gap is squared (the paper's |·| sums to SW1, not SW2²); each term carries
+    the atom mass 1/n (else the sum is n·SW2²); the matched expert index depends on k: η_{k,t}, not η_{p,t}.
 
     Parameters
     ----------
     agent, theta : array_like, shapes (n, d) (states in time order) and (K, d) (unit rows).
-    expert : array_like, shape (m, d), any m (e.g. :func:`concatenate_and_subsample`).
+    expert : array_like, shape (m, d), any m (e.g. from concatenate_and_subsample).
     Returns
     -------
-    costs : ndarray, shape (n,), in the agent's time order; costs, not rewards (:func:`cost_to_reward`).
+    costs : ndarray, shape (n,), in the agent's time order; costs, not rewards (see cost_to_reward).
     Examples
     --------
     >>> rng = np.random.default_rng(0)
@@ -197,22 +191,21 @@ def sliced_w2_costs(agent, expert, theta):
     agent, expert, theta = _check_sliced(agent, expert, theta)
     costs = np.zeros(len(agent))                                         # (n,)
     for block in _direction_blocks(theta, [agent, expert]):              # θ_k, (k, d) at a time
-        costs += w2_1d_costs(block @ agent.T, block @ expert.T).sum(axis=0)  # Σ_k c^(k)_t
+        costs += w2_1d_costs(block @ agent.T, block @ expert.T).sum(axis=0)  # Σ_k c^k_t
     return costs / len(theta)                                            # (1/K) Σ_k
 
 
 def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False):
-    r"""SCOTIL's expert measure (paper Sec. 3.1): pool the P trajectories, draw ``n_atoms`` rows.
+    """SCOTIL's expert measure (paper Sec. 3.1): pool the P trajectories, draw ``n_atoms`` rows.
 
-    The P trajectories (lengths :math:`T_p`) form one pool of :math:`\sum_p T_p` atoms; rows drawn
-    uniformly (without replacement by default) are one averaged demonstration. The subsample adds
-    variance and an upward bias over matching the whole pool (the exact-pool ablation).
+    The pool has Σ_p T_p atoms; rows drawn uniformly (without replacement by default) are one averaged
+    demonstration, with more variance and an upward bias than the whole pool (the exact-pool ablation).
 
     Parameters
     ----------
     demonstrations : list of array_like, each of shape (T_p, d).
     n_atoms : int, atoms to draw (paper: T = 200); at most the pool size unless ``replace``.
-    rng, replace : seed or Generator (as ``np.random.default_rng``); bool, default False.
+    rng, replace : seed or Generator; bool, default False.
     Returns
     -------
     ndarray, shape (n_atoms, d), pooled states in the order drawn.
@@ -235,23 +228,21 @@ def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False):
 
 # ---- Eq. (3), (4), (6): multi-marginal W2 and the SMMOTIL cost ---------------------------
 def barycentric_cost(points, weights):
-    r"""Barycentric multi-marginal cost of tuples, :math:`c = \sum_j \lambda_j (x_j - \bar x)^2`.
+    """Barycentric multi-marginal cost of tuples, c = Σ_j λ_j (x_j − x̄)²: the integrand of paper Eq. (3).
 
-    With :math:`\bar x = \sum_i \lambda_i x_i`, :math:`c = \tfrac12\sum_{i,j}\lambda_i\lambda_j (x_i - x_j)^2`,
-    a sum of convex functions of differences: in 1D the comonotone coupling is optimal [2]. The
-    integrand of paper Eq. (3), corrected: :math:`\lambda_j` weighs measure j (:math:`\lambda_t` is a typo).
+    With x̄ = Σ_i λ_i x_i, c = ½ Σ_{i,j} λ_i λ_j (x_i − x_j)², a sum of convex functions of differences: in
+    1D the comonotone coupling is optimal [2]. Eq. (3), corrected: λ_j, not λ_t (a typo), weighs measure j.
 
-    The agent factor κ. With the agent first (:math:`\lambda_a = \lambda_0 < 1`) and the experts'
-    barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p / (1-\lambda_a)`, :math:`c = \kappa\,(x_0 - b)^2 +
-    \sum_{p\ge1}\lambda_p (x_p - b)^2`, :math:`\kappa = \lambda_a(1-\lambda_a)` (5/36 for P = 5,
-    uniform λ): only the first term depends on the agent; κ scales it against SCOTIL's W2².
+    The agent factor κ. With the agent first (λ_a = λ_0 < 1) and the experts' barycenter
+    b = Σ_{p≥1} λ_p x_p/(1 − λ_a), c = κ (x_0 − b)² + Σ_{p≥1} λ_p (x_p − b)², κ = λ_a(1 − λ_a) (5/36 for
+    P = 5, uniform λ): only the first term depends on the agent; κ scales it against SCOTIL's W2².
 
     Parameters
     ----------
     points, weights : array_like, shape (..., M), one value per measure on the last axis; λ (M,).
     Returns
     -------
-    ndarray, shape (...), :math:`c \ge 0`.
+    ndarray, shape (...), c >= 0.
     Examples
     --------
     >>> x, lam = np.array([0.0, 1.0, 3.0]), np.array([0.2, 0.3, 0.5])
@@ -270,14 +261,13 @@ def _barycentric(xs, lam):
 
 
 def mw2_1d_costs(measures, weights=None, part="tuple"):
-    r"""Per-atom share of measure 0 in the 1D multi-marginal :math:`MW_2^2`, batched over rows.
+    """Per-atom share of measure 0 in the 1D multi-marginal MW², batched over rows.
 
-    Uniform 1D measures :math:`\mu_0..\mu_P` (any sizes :math:`n_p`) are coupled comonotonically:
-    the merged breakpoints :math:`i/n_p` cut (0, 1] into segments l of mass :math:`w_l`, each
-    coupling the atoms :math:`x_{p,l}` at that quantile level (equal sizes T: rank l, mass 1/T).
-    Atom i of measure 0 gets, ``part="tuple"``, :math:`c_i = \sum_{l \ni i} w_l\, c(x_{0,l}, \dots,
-    x_{P,l})` (:func:`barycentric_cost`), so :math:`\sum_i c_i = MW_2^2`; ``part="agent"``, the
-    agent's term :math:`\sum_{l \ni i} w_l\, \kappa (x_{0,l} - b_l)^2` (κ, the agent factor).
+    Uniform 1D measures μ_0..μ_P (any sizes n_p) are coupled comonotonically: the merged breakpoints
+    i/n_p cut (0, 1] into segments l of mass w_l, each coupling the atoms x_{p,l} at that quantile
+    level (equal sizes T: rank l, mass 1/T). Atom i of measure 0 gets, ``part="tuple"``,
+    c_i = Σ_{l∋i} w_l c(x_{0,l}, ..., x_{P,l}) (c the barycentric_cost), so Σ_i c_i = MW²;
+    ``part="agent"``, the agent's term Σ_{l∋i} w_l κ (x_{0,l} − b_l)² (κ the agent factor).
 
     Parameters
     ----------
@@ -297,8 +287,7 @@ def mw2_1d_costs(measures, weights=None, part="tuple"):
     """
     vals, lam = _check_measures(measures, weights, part)
     first, *rest = [np.atleast_2d(v) for v in vals]                     # (K, n_0), P arrays (K, n_p)
-    # the coupling of uniform measures depends on their sizes only: segment l, of mass w_l,
-    # couples the atoms of rank r_p(l) in every measure p (the same for every row)
+    # sizes alone fix the coupling, one for all rows: segment l, mass w_l, couples ranks r_p(l) of every p
     masses, ranks = _uniform_segments((first.shape[1], *(x.shape[1] for x in rest)))
     ranks = [r[0] for r in ranks]                                       # M arrays (L,)
     atom = np.argsort(first, axis=1)[:, ranks[0]]                       # (K, L) measure 0's atom in l
@@ -314,15 +303,14 @@ def mw2_1d_costs(measures, weights=None, part="tuple"):
 
 
 def multimarginal_cost(measures, weights=None):
-    r"""One-dimensional multi-marginal :math:`MW_2^2` with the barycentric cost: float, or (K,) by row.
+    """1D multi-marginal MW² with the barycentric cost (the sum of mw2_1d_costs): float, or (K,) by row.
 
-    :math:`MW_2^2 = \int_0^1 c(F_0^{-1}(q), \dots, F_P^{-1}(q))\,dq = \tfrac12 \sum_{i,j} \lambda_i\lambda_j
-    W_2^2(\mu_i, \mu_j)` (:math:`F_p^{-1}` the quantile functions), the sum of :func:`mw2_1d_costs`. Paper
-    Eq. (3), corrected: :math:`\lambda_j` weighs measure j, every measure adds its term, 1/T per rank.
+    MW² = ∫₀¹ c(F_0⁻¹(q), ..., F_P⁻¹(q)) dq = ½ Σ_{i,j} λ_i λ_j W2²(μ_i, μ_j), F_p⁻¹ the quantile functions.
+    Paper Eq. (3), corrected: λ_j weighs measure j, every measure adds its term, 1/T per rank.
 
     Parameters
     ----------
-    measures, weights : as in :func:`mw2_1d_costs`.
+    measures, weights : as in mw2_1d_costs.
     Examples
     --------
     >>> rng = np.random.default_rng(0)
@@ -335,10 +323,9 @@ def multimarginal_cost(measures, weights=None):
 
 
 def sliced_mw2_squared(measures, theta, weights=None):
-    r"""Monte Carlo squared sliced multi-marginal 2-Wasserstein :math:`\widehat{SMW}_2^2` (float, no root).
+    """Monte Carlo squared sliced multi-marginal 2-Wasserstein SMW² (a float, no square root).
 
-    :math:`\widehat{SMW}_2^2 = \frac1K\sum_k MW_2^2(\theta_k\#\mu_0, \dots, \theta_k\#\mu_P)`: paper Eq. (4)
-    over the K given directions, each :math:`MW_2^2` the :func:`multimarginal_cost` of the projections.
+    SMW²(μ_0..μ_P) ≈ (1/K) Σ_k MW²(θ_k#μ_0, ..., θ_k#μ_P), paper Eq. (4), each MW² a multimarginal_cost.
 
     Parameters
     ----------
@@ -363,17 +350,14 @@ def sliced_mw2_squared(measures, theta, weights=None):
 
 
 def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
-    r"""SMMOTIL per-state cost: each agent state's share of :math:`\widehat{SMW}_2^2(\mu^a, \mu_1..\mu_P)`.
+    """SMMOTIL per-state cost: each agent state's share of the Monte Carlo SMW²(μ^a, μ_1..μ_P).
 
-    :math:`C_t = \frac1K \sum_k c^{(k)}_t` with :math:`c^{(k)}_t` the :func:`mw2_1d_costs` of
-    :math:`u^k_t = \langle s_t, \theta_k\rangle` among the projected experts: ``part="tuple"`` sums to
-    :math:`\widehat{SMW}_2^2`; ``part="agent"`` is the agent's term (the rest does not depend on it).
-
-    Paper Eq. (6), corrected: (i) :math:`\frac1P\sum_{j=1}^{P+1}` is not a barycenter; the target is
-    the experts' barycenter :math:`b = \sum_{p\ge1}\lambda_p x_p/(1-\lambda_a)` (the mean of all P + 1
-    measures, agent included, shrinks the gap by the constant :math:`(P/(P+1))^2`); (ii) the
-    prefactor 1/(PK) becomes 1/K × the atom mass × κ; (iii) η depends on the expert and the direction;
-    (iv) the costs sum to SMW² only for the full tuple cost, before any reward transform.
+    C_t = (1/K) Σ_k c^k_t, c^k_t the mw2_1d_costs of u^k_t among the projected experts; ``part="tuple"``
+    sums to sliced_mw2_squared([agent, *experts], ...), ``part="agent"`` is the agent-dependent term.
+    Paper Eq. (6), corrected: (i) (1/P) Σ_{j=1..P+1} is no barycenter: the target is the experts' barycenter
+    b = Σ_{p≥1} λ_p x_p/(1 − λ_a) (the mean of all P + 1 measures, agent included, shrinks the gap by the
+    constant (P/(P + 1))²); (ii) the prefactor 1/(PK) becomes 1/K × atom mass × κ; (iii) η depends on the
+    expert and the direction; (iv) the costs sum to SMW² only for the full tuple cost, not after a reward.
 
     Parameters
     ----------
@@ -398,28 +382,27 @@ def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
     costs = np.zeros(len(agent))                                         # (n,)
     for block in _direction_blocks(theta, measures):                     # θ_k, (k, d) at a time
         projected = [block @ x.T for x in measures]                      # P + 1 arrays (k, T_p)
-        costs += mw2_1d_costs(projected, lam, part).sum(axis=0)          # Σ_k c^(k)_t
+        costs += mw2_1d_costs(projected, lam, part).sum(axis=0)          # Σ_k c^k_t
     return costs / len(theta)                                            # (1/K) Σ_k
 
 
 def barycenter_w2_costs(agent, experts, theta, weights=None):
-    r"""SMMOTIL's agent cost in SCOTIL's units: per-state sliced W2² to the experts' barycenter.
+    """SMMOTIL's agent cost in SCOTIL's units: per-state sliced W2² to the experts' barycenter.
 
-    The barycenter identity: with :math:`\bar\nu_k` the 1D W2 barycenter of the projected
-    experts [5], of quantile function :math:`b^k = \sum_{p\ge1}\lambda_p F^{-1}_{p,k}/(1-\lambda_a)`,
+    The barycenter identity: with ν̄_k the 1D W2 barycenter of the projected experts [5], of quantile
+    function b^k = Σ_{p≥1} λ_p F⁻¹_{p,k}/(1 − λ_a), in each direction θ_k
 
-    .. math:: \widehat{SMW}_2^2(\mu^a, \mu_1..\mu_P) = \kappa\,\frac1K\sum_k W_2^2(\theta_k\#\mu^a,
-              \bar\nu_k) + \frac1K\sum_k\sum_{p\ge1}\lambda_p W_2^2(\theta_k\#\mu_p, \bar\nu_k)
+        MW²(θ_k#μ^a, θ_k#μ_1, ..., θ_k#μ_P) = κ W2²(θ_k#μ^a, ν̄_k) + Σ_{p≥1} λ_p W2²(θ_k#μ_p, ν̄_k)
 
-    (κ the agent factor); only the first term depends on the agent: SMMOTIL minimises the sliced W2²
+    (κ the agent factor). Only the first term depends on the agent: SMMOTIL minimises the sliced W2²
     to the experts' barycenter (paper Sec. 3.2). Returned: that term per state over κ (W2² units).
 
     Parameters
     ----------
-    agent, experts, theta, weights : as in :func:`sliced_mw2_costs` (λ_a < 1).
+    agent, experts, theta, weights : as in sliced_mw2_costs (λ_a < 1).
     Returns
     -------
-    costs : ndarray, shape (n,); the sum is :math:`\frac1K\sum_k W_2^2(\theta_k\#\mu^a, \bar\nu_k)`.
+    costs : ndarray, shape (n,); the sum is (1/K) Σ_k W2²(θ_k#μ^a, ν̄_k).
     Examples
     --------
     >>> rng = np.random.default_rng(0)
@@ -437,12 +420,11 @@ def barycenter_w2_costs(agent, experts, theta, weights=None):
 
 # ---- Sec. 3.3: from costs to RL rewards --------------------------------------------------
 def cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, transform="exp"):
-    r"""Imitation rewards from per-state costs: :math:`\alpha e^{-\beta n c_t}` or :math:`-n c_t`.
+    """Imitation rewards from per-state costs: α·exp(−β·n·c_t) (``"exp"``) or −n·c_t (``"negative"``).
 
-    :math:`n c_t` undoes the atom mass 1/n: a squared projected gap, of order :math:`\lVert\Delta\rVert^2/d`
-    in standardised units. ``"exp"``: :math:`\alpha\exp(-\beta n c_t) \in (0, \alpha]`, PWIL-style [3]
-    (α = β = 5 there), β = 0 the constant-reward control; ``"negative"``: :math:`-n c_t`. The paper feeds
-    the cost itself as the reward (Eq. 5, 6), which rewards moving away from the experts.
+    n·c_t undoes the atom mass 1/n: a squared projected gap, of order ‖Δ‖²/d for a standardised gap Δ.
+    ``"exp"`` lies in (0, α], PWIL-style [3] (α = β = 5 there); β = 0 is the constant-reward control. The
+    paper feeds the cost itself as the reward (Eq. 5, 6), which rewards moving away from the experts.
 
     Parameters
     ----------
@@ -465,11 +447,10 @@ def cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, transform="ex
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Standardizer:
-    r"""State map :math:`z = (s - m)/\sigma` with the pooled experts' mean and floored std.
+    """State map z = (s − mean)/std, with the pooled experts' mean and std (floored at STD_FLOOR).
 
-    Fit on the pooled states of all experts (:meth:`fit`) and applied to agent and experts alike.
-    A coordinate constant over the experts gets σ = STD_FLOOR: any agent gap there is magnified
-    10⁶ times (:func:`imitation_reward_fn` leaves such coordinates out).
+    Make it with fit; transform maps agent and expert states alike. A coordinate constant over the experts
+    gets std = STD_FLOOR, magnifying an agent gap there 10⁶ times (imitation_reward_fn leaves it out).
 
     Examples
     --------
@@ -504,24 +485,23 @@ class Standardizer:
 def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=REWARD_ALPHA,
                         beta=REWARD_BETA, transform="exp", smmotil_part="agent", scotil_atoms=200,
                         scotil_exact_pool=False):
-    r"""The episode-end reward function of SCOTIL or SMMOTIL (paper Sec. 3.3).
+    """The episode-end reward function of SCOTIL or SMMOTIL (paper Sec. 3.3).
 
-    States are standardised with the experts' pooled statistics (:class:`Standardizer`). SCOTIL's
-    expert measure is drawn once, here, from ``rng`` (:func:`concatenate_and_subsample` or the whole
-    pool). Each call draws K fresh directions from the ``rng`` given to that call (unbiased Monte
-    Carlo) and applies :func:`cost_to_reward`; owning no random state, the function's rewards depend
+    States are standardised (Standardizer); SCOTIL's expert measure is drawn once, here, from ``rng``
+    (concatenate_and_subsample, or the whole pool). Each call draws K fresh directions from its own
+    ``rng`` (unbiased Monte Carlo) and applies cost_to_reward: owning no random state, reward_fn depends
     on the states and that ``rng`` only. SMMOTIL's costs are in SCOTIL's W2² units (over κ):
-    ``smmotil_part="agent"`` is :func:`barycenter_w2_costs`; ``"tuple"`` adds the experts' spread.
-    A coordinate constant in every expert (std <= STD_FLOOR) is left out of the cost, with a
-    UserWarning: the experts show no spread to measure a gap against, and the floored std would
-    turn an agent 0.01 off into a reward of exactly 0. The agent's value there earns nothing.
+    ``smmotil_part="agent"`` is barycenter_w2_costs, ``"tuple"`` adds the experts' spread. A coordinate
+    constant in every expert (std <= STD_FLOOR) is left out of the cost (its agent value earns nothing),
+    with a UserWarning: the experts show no spread to measure a gap against, and the floored std would
+    turn an agent 0.01 off into a reward of exactly 0.
 
     Parameters
     ----------
     method : {"scotil", "smmotil"}
     demonstrations : list of array_like, each (T_p, d); the P expert state trajectories.
-    rng : seed or Generator (what ``np.random.default_rng`` takes), for SCOTIL's subsample only.
-    n_directions : int, K (paper: 50); alpha, beta, transform: as in :func:`cost_to_reward`.
+    rng : seed or Generator, for SCOTIL's subsample only.
+    n_directions : int, K (paper: 50); alpha, beta, transform: as in cost_to_reward.
     smmotil_part, scotil_atoms, scotil_exact_pool : {"agent", "tuple"}; int (paper: T = 200); bool.
     Returns
     -------
