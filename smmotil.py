@@ -62,8 +62,12 @@ def sample_directions(K, d, rng):
     """
     K = _check_int("K", K, 1)
     d = _check_int("d", d, 1)
-    g = _generator(rng).standard_normal((K, d))  # (K, d)
-    return g / np.linalg.norm(g, axis=1, keepdims=True)
+    try:
+        g = _generator(rng).standard_normal((K, d))  # (K, d)
+        return g / np.linalg.norm(g, axis=1, keepdims=True)
+    except MemoryError:
+        raise MemoryError(f"K={K} directions of d={d} need {16 * K * d:.3g} bytes (two float64 "
+                          f"(K, d) arrays) and do not fit in memory: choose a smaller K") from None
 
 
 def w2_1d_costs(x, y, x_weights=None, y_weights=None):
@@ -578,9 +582,10 @@ def _array(x, name, shape, ndims, d=None, projected=False):
 
 def _clouds(clouds, name, d=None, minimum=1):
     """A list of (T_p, d) arrays: a list or tuple, or one (P, T, d) array stacking them."""
-    if isinstance(clouds, np.ndarray) and clouds.ndim == 2:
-        raise ValueError(f"{name} must be a list of (T_p, d) arrays, got one array of shape "
-                         f"{clouds.shape}: wrap it in a list, [{name}]")
+    if isinstance(clouds, np.ndarray) and clouds.ndim < 3:
+        fix = f"wrap it in a list, [{name}]" if clouds.ndim == 2 else "states are rows: one (T_p, 1) array " \
+              f"per demonstration, [{name}.reshape(-1, 1)]"
+        raise ValueError(f"{name} must be a list of (T_p, d) arrays, got one array of shape {clouds.shape}: {fix}")
     clouds = list(clouds) if isinstance(clouds, np.ndarray) and clouds.ndim == 3 else clouds
     if not isinstance(clouds, (list, tuple)) or len(clouds) < minimum:
         raise ValueError(f"{name} must be a list of at least {minimum} (T_p, d) arrays, got {_given(clouds)}")
