@@ -24,9 +24,11 @@ import functools
 import hashlib
 import json
 import logging
+import multiprocessing
 import numbers
 import os
 import signal
+import sys
 import tempfile
 import threading
 import time
@@ -306,10 +308,12 @@ _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _watch_parent(parent_pid, first_ppid):
-    """In a pool worker: exit as soon as the sweep's process is gone (however it died)."""
+    """In a pool worker: exit as soon as the sweep's process is gone (however it died,
+    even before this worker started watching, its pid then a zombie's)."""
+    parent = multiprocessing.parent_process()  # its pipe closes when it dies
     while True:
         time.sleep(0.5)
-        if os.getppid() != first_ppid:  # re-parented: the parent died
+        if os.getppid() != first_ppid or not parent.is_alive():  # re-parented, or it died
             os._exit(1)
         try:
             os.kill(parent_pid, 0)
@@ -487,17 +491,18 @@ def _first_signal(signum, frame):
     """SIGINT/SIGTERM handler: raise KeyboardInterrupt(signum) once; any further signal
     exits at once with 128 + signum, without running Python code that could print.
 
-    From then on the process is ending, so neither an error in a background thread nor
-    a library's log line is printed: CPython's process pool, whose workers a group signal
-    has killed, may find a future that this process has just cancelled and raise
-    InvalidStateError in its manager thread; a Dask cluster closing logs its workers' ends."""
+    From then on the process is ending, so neither an error in a background thread or an
+    exit handler nor a library's log line is printed: CPython's process pool, whose workers
+    a group signal has killed, may find a future that this process has just cancelled and
+    raise InvalidStateError in its manager thread, or, at exit, write to its wake-up pipe
+    after closing it; a Dask cluster closing logs its workers' ends."""
     def exit_now(second, _frame):
         os._exit(128 + second)
 
     for s in _STOP_SIGNALS:
         signal.signal(s, exit_now)
     _STOP["signum"] = signum
-    threading.excepthook = _quiet_thread
+    threading.excepthook = sys.unraisablehook = _quiet_thread
     logging.disable(logging.CRITICAL)
     raise KeyboardInterrupt(signum)
 
@@ -509,7 +514,8 @@ def stopping():
 
 
 def _quiet_thread(args):
-    """threading.excepthook once the process is stopping: print nothing."""
+    """threading.excepthook and sys.unraisablehook once the process is stopping: print
+    nothing."""
 
 
 @contextlib.contextmanager
@@ -526,6 +532,7 @@ def interruptible():
     """
     if threading.excepthook is _quiet_thread:  # a new command (tests run several in one
         threading.excepthook = threading.__excepthook__  # process): errors and logs again
+        sys.unraisablehook = sys.__unraisablehook__
         logging.disable(logging.NOTSET)
     _STOP["signum"] = None
     previous = {s: signal.signal(s, _first_signal) for s in _STOP_SIGNALS}
