@@ -36,13 +36,13 @@ import json
 import time
 from pathlib import Path
 
-from experiment import experts, figure3, runs, stats, studies, sweep
+from experiment import experts, figure3, regime, runs, stats, studies, sweep
 
 QUICK = {"seeds": 3, "episodes": 100}
 """`--quick`: the reduced sweep for a first look and for CI."""
 FULL = {"seeds": 10, "episodes": runs.ExperimentConfig.episodes}
 """The full default reproduction: the only sweep that writes the committed figures/."""
-JOBS = ("figure3", "quick", "sensitivity", "targets", "animations")
+JOBS = ("figure3", "quick", "sensitivity", "targets", "regime", "animations")
 
 
 def parser():
@@ -62,6 +62,9 @@ def parser():
     job.add_argument("--targets", action="store_true",
                      help="the targets study from the saved runs of the same sweep: where "
                      "each agent ends, nearer the experts' mixture or their barycenter")
+    job.add_argument("--regime", action="store_true",
+                     help="the regime map: SMMOTIL − SCOTIL against the separation of their "
+                     "targets, Figure 3's cells and two knobs that move the targets apart")
     job.add_argument("--animations", action="store_true",
                      help="GIFs of the experts and of a trained SCOTIL and SMMOTIL agent")
     p.add_argument("--seeds", type=int, default=None,
@@ -101,6 +104,7 @@ def full_default(job, seeds, episodes, settings, kinds):
     defaults = {
         "figure3": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "targets": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
+        "regime": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "sensitivity": (studies.SENSITIVITY_SEEDS, FULL["episodes"], list(experts.SETTINGS),
                         list(studies.SENSITIVITY)),
         "animations": (seeds, FULL["episodes"], list(studies.ANIMATED), list(kinds)),
@@ -117,7 +121,7 @@ def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=N
         if full or job == "quick":
             results_dir = figure3.RESULTS_DIR / ("full" if full else "quick")
         else:
-            job_key = "figure3" if job == "targets" else job  # the targets read Figure 3's runs
+            job_key = "figure3" if job in ("targets", "regime") else job  # Figure 3's runs
             key = json.dumps([job_key, seeds, episodes, list(settings), list(kinds)])
             results_dir = figure3.RESULTS_DIR / f"custom-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
     if figures_dir is None:
@@ -190,6 +194,10 @@ def _run(args):
         elif job == "targets":
             result = studies.run_targets(settings, seeds, **common)
             table, name = studies.format_targets(result), "targets.json"
+        elif job == "regime":
+            cells = [c for c in regime.CELLS if c.setting in settings]
+            result = regime.run_regime(cells, seeds, **common)
+            table, name = regime.format_regime(result), "regime.json"
         else:
             result = figure3.run_experiment(settings, kinds, seeds, **common)
             table, name = stats.format_verdict(result), "summary.json"
