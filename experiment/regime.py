@@ -390,7 +390,10 @@ def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None
     args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
                  results_dir=results_dir, figures_dir=figures_dir, config=config,
                  expert_sets=expert_sets, progress=progress)
-    with prepared(sweep.check_names("settings", settings, experts.SETTINGS), args) as sw:
+    env_names = list(dict.fromkeys(experts.SETTINGS[g][0] for g in settings))
+    per_seed = len(cells) * len(runs.METHODS) + len(env_names) * len(SCALE)
+    with prepared(sweep.check_names("settings", settings, experts.SETTINGS), args,
+                  runs_per_seed=per_seed) as sw:
         seeds, config = sw.seeds, sw.config
         start = time.perf_counter()
         if spread_sets is None:
@@ -406,7 +409,6 @@ def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None
                 for s in seeds:
                     tasks[c.name, m, s] = runs.make_task(c.setting, m, s, config,
                                                          demos[c.name], name=c.name)
-        env_names = list(dict.fromkeys(experts.SETTINGS[g][0] for g in settings))
         for env_name in env_names:
             for kind in SCALE:
                 for s in seeds:
