@@ -17,7 +17,7 @@ import envs
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 GYM_REASON = "gymnasium is the test-only oracle for the Gymnasium API (pip install gymnasium)"
-SB3_REASON = "stable-baselines3 runs the README's learner (pip install -r requirements-dev.txt)"
+SB3_REASON = "stable-baselines3 runs the README's learner (pip install -r requirements-bench.txt: PyTorch)"
 IDS = list(envs.GYMNASIUM_IDS)
 TABLE_1 = {"CartPole": {"masscart": 0.001}, "Pendulum": {"length": 1.7}}   # the extreme experts
 
