@@ -419,8 +419,8 @@ class Pendulum(_Env):
     ``continuous=True`` Gymnasium's ``Box(-2, 2, (1,))`` (float64 here), action [u]. Given the
     same float64 torques, "v1" steps as Gymnasium's Pendulum-v1 bit for bit (states, rewards,
     observations rounded to float32). Given a float32 torque, Gymnasium rounds its torque terms
-    in float32 (NumPy's promotion) and this step does not: rewards from one state differ by up
-    to 5.4e-10, θ̇ by 1.2e-8, so trajectories drift apart over an episode.
+    in float32 (NumPy's promotion) and this step does not: rewards from one state differ by less
+    than 1e-9 (tests/test_envs.py checks it), so trajectories drift apart over an episode.
     Dynamics: inertia m l²/3 about the pivot, gravity torque (m g l/2) sin θ, so
 
     .. math:: \ddot\theta = \frac{3g}{2l}\sin\theta + \frac{3}{m l^2}\,u
