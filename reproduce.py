@@ -1,13 +1,15 @@
 """Reproduce Figure 3 of [1] from the command line: `python reproduce.py --help`.
 
-The script that runs the experiment package: its options, where each job writes, and the
-order of work. Every check comes before any work: the options, then the results and
-figures folders, then the folder's lock, then the expert demonstrations (a damaged file is
-named with its remedy); only then are experts trained and runs computed. `main` wraps all
-of it in sweep.interruptible, so a signal at any moment ends the command with one line and
-exit status 130 (SIGINT) or 143 (SIGTERM). Imported by nobody: the experiment itself is
-experiment/runs.py and experiment/figure3.py, the studies experiment/studies.py; where a
-job writes and what a stop keeps is stated in docs/SWEEP.md.
+The script that runs the experiment package: its options, which job reads which (READS),
+where each job writes, and the order of work. Every check comes before any work: the
+options and the sweep's size before anything is created on disk, then the results and
+figures folders and their locks, then the expert demonstrations (a damaged file is named
+with its remedy); only then are experts trained and runs computed. From its first
+statement on, a signal ends the command with one line and exit status 130 (SIGINT) or 143
+(SIGTERM): a handler while the modules load, then `main`'s sweep.interruptible. Imported
+by nobody: the experiment itself is experiment/runs.py and experiment/figure3.py, the
+studies experiment/studies.py; where a job writes and what a stop keeps is stated in
+docs/SWEEP.md.
 
     python reproduce.py --quick     (3 seeds x 100 episodes, into results/quick)
     python reproduce.py             (the full reproduction; writes figures/)
@@ -30,19 +32,46 @@ if __name__ == "__main__":  # a stop while the modules below load: one line, no 
         signal.signal(_signal, _stop_while_starting)
 
 import argparse
-import dataclasses
+import contextlib
 import hashlib
 import json
 import time
 from pathlib import Path
 
-from experiment import experts, figure3, regime, runs, stats, studies, sweep
+from experiment import experts, figure3, runs, stats, studies, sweep
 
 QUICK = {"seeds": 3, "episodes": 100}
 """`--quick`: the reduced sweep for a first look and for CI."""
 FULL = {"seeds": 10, "episodes": runs.ExperimentConfig.episodes}
 """The full default reproduction: the only sweep that writes the committed figures/."""
-JOBS = ("figure3", "quick", "sensitivity", "targets", "regime", "animations")
+JOBS = ("figure3", "quick", "sensitivity", "targets", "animations")
+_ANY = {"--workers", "--regenerate-experts"}
+_SWEPT = _ANY | {"--seeds", "--episodes", "--final-window", "--settings", "--results-dir",
+                 "--figures-dir"}
+READS = {
+    "figure3": _SWEPT | {"--methods"},
+    "quick": _SWEPT | {"--quick", "--methods"},
+    "sensitivity": _SWEPT | {"--sensitivity", "--choices"},
+    "targets": _SWEPT | {"--targets"},
+    "animations": _ANY | {"--animations", "--episodes", "--settings", "--figures-dir"},
+    "experts-only": _ANY | {"--experts-only", "--settings", "--results-dir"},  # the lock's
+}
+"""The options each job reads (`--experts-only` is a job of its own); any other is refused."""
+RUNS_PER_SEED = {
+    "figure3": lambda settings, kinds: len(settings) * len(kinds),
+    "quick": lambda settings, kinds: len(settings) * len(kinds),
+    "sensitivity": lambda settings, kinds: len(settings) * len(kinds) * len(runs.METHODS),
+    "targets": lambda settings, kinds: (len(settings) + 1) * len(runs.METHODS),
+    "animations": lambda settings, kinds: len(settings) * len(runs.METHODS),  # seeds: 1
+}
+"""How many runs a job holds per seed, for figure3.check_size (at most)."""
+
+
+def folder(text):
+    """A folder option's value: a Path, never the empty string (the working directory)."""
+    if not text:
+        raise argparse.ArgumentTypeError(f"must name a folder, got {text!r}")
+    return Path(text)
 
 
 def parser():
@@ -62,9 +91,6 @@ def parser():
     job.add_argument("--targets", action="store_true",
                      help="the targets study from the saved runs of the same sweep: where "
                      "each agent ends, nearer the experts' mixture or their barycenter")
-    job.add_argument("--regime", action="store_true",
-                     help="the regime map: SMMOTIL − SCOTIL against the separation of their "
-                     "targets, Figure 3's cells and two knobs that move the targets apart")
     job.add_argument("--animations", action="store_true",
                      help="GIFs of the experts and of a trained SCOTIL and SMMOTIL agent")
     p.add_argument("--seeds", type=int, default=None,
@@ -85,10 +111,10 @@ def parser():
     p.add_argument("--workers", type=int, default=os.cpu_count(),
                    help="processes of the pool (default: the machine's cores; capped at the "
                    "number of runs to compute)")
-    p.add_argument("--results-dir", type=Path, default=None,
+    p.add_argument("--results-dir", type=folder, default=None,
                    help="where runs and summaries go (default: a folder of results/ named "
                    "for the job; docs/SWEEP.md)")
-    p.add_argument("--figures-dir", type=Path, default=None,
+    p.add_argument("--figures-dir", type=folder, default=None,
                    help="where the figures go (default: figures/ for the full default jobs, "
                    "else the results dir)")
     p.add_argument("--regenerate-experts", action="store_true",
@@ -98,13 +124,16 @@ def parser():
     return p
 
 
-def full_default(job, seeds, episodes, settings, kinds):
-    """True for the jobs whose output is committed in figures/: the full reproduction,
-    sensitivity study, targets study and animations with every option at its default."""
+def full_default(job, seeds, episodes, settings, kinds, window=None):
+    """True for the jobs whose output is committed in figures/ (the full reproduction,
+    sensitivity study, targets study and animations) and for `--quick` with every option
+    at its default; `window`: the final window, None or its default for the run length."""
+    if window not in (None, min(runs.ExperimentConfig.final_window, episodes)):
+        return False
     defaults = {
+        "quick": (QUICK["seeds"], QUICK["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "figure3": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "targets": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
-        "regime": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "sensitivity": (studies.SENSITIVITY_SEEDS, FULL["episodes"], list(experts.SETTINGS),
                         list(studies.SENSITIVITY)),
         "animations": (seeds, FULL["episodes"], list(studies.ANIMATED), list(kinds)),
@@ -112,40 +141,62 @@ def full_default(job, seeds, episodes, settings, kinds):
     return defaults.get(job) == (seeds, episodes, list(settings), list(kinds))
 
 
-def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=None):
+def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=None,
+          window=None):
     """Where a job writes: (results_dir, figures_dir), as docs/SWEEP.md's table says; a
     custom job's folder is named by a digest of its options, so that rerunning the same
     command finds and resumes it."""
-    full = full_default(job, seeds, episodes, settings, kinds)
+    default = full_default(job, seeds, episodes, settings, kinds, window)
+    full = default and job != "quick"
     if results_dir is None:
-        if full or job == "quick":
+        if default:
             results_dir = figure3.RESULTS_DIR / ("full" if full else "quick")
         else:
-            job_key = "figure3" if job in ("targets", "regime") else job  # Figure 3's runs
-            key = json.dumps([job_key, seeds, episodes, list(settings), list(kinds)])
+            job_key = "figure3" if job in ("quick", "targets") else job  # Figure 3's runs
+            key = [job_key, seeds, episodes, list(settings), list(kinds)]
+            if window not in (None, min(runs.ExperimentConfig.final_window, episodes)):
+                key.append(window)
+            key = json.dumps(key)
             results_dir = figure3.RESULTS_DIR / f"custom-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
     if figures_dir is None:
         figures_dir = figure3.FIGURES_DIR if full else results_dir
     return Path(results_dir), Path(figures_dir)
 
 
+def job_of(p, args, argv):
+    """The job the options name; a usage error for an option given twice or one that the
+    job does not read (READS), naming the option and the job."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    job = "experts-only" if args.experts_only else next(
+        (j for j in JOBS[1:] if getattr(args, j)), "figure3")
+    name = {j: f"--{j}" for j in READS} | {"figure3": "the Figure 3 reproduction"}
+    for option in sorted(set().union(*READS.values())):
+        n = sum(a == option or a.startswith(option + "=") for a in argv)
+        if n > 1:
+            p.error(f"{option} is given {n} times; give it once")
+        if n and option not in READS[job]:
+            readers = ", ".join(name[j] for j in READS if option in READS[j])
+            p.error(f"{option} is not read by {name[job]}; leave it out (read by {readers})")
+    return job
+
+
 def run(argv=None):
     """Parse `argv`, check everything, then do the job. Returns the exit status."""
     p = parser()
     args = p.parse_args(argv)
+    job = job_of(p, args, argv)
     try:
-        return _run(args)
+        return _run(args, job)
     except (RuntimeError, ValueError, TypeError) as err:
         if sweep.stopping():  # an error the stop caused (inside an import, say): the stop's line
             raise
-        if isinstance(err, RuntimeError):  # a busy results dir, or runs that failed
+        if isinstance(err, RuntimeError):  # a busy folder, a file not written, failed runs
             print(err, file=sys.stderr)
             return 1
         p.error(str(err))  # bad option values or data: a usage error
 
 
-def _run(args):
-    job = next((j for j in JOBS[1:] if getattr(args, j)), "figure3")
+def _run(args, job):
     preset = QUICK if job == "quick" else FULL
     seeds = args.seeds
     if seeds is None:
@@ -154,23 +205,28 @@ def _run(args):
     episodes = sweep.check_int("--episodes", episodes, 1)
     seeds = sweep.check_int("--seeds", seeds, 1)
     workers = sweep.check_int("--workers", args.workers, 1)
-    window = runs.ExperimentConfig.final_window if args.final_window is None else args.final_window
-    window = sweep.check_int("--final-window", window, 1)
-    if args.final_window is None:
-        window = min(window, episodes)
-    moving = min(runs.ExperimentConfig.moving_window, episodes)
-    config = dataclasses.replace(runs.ExperimentConfig(), episodes=episodes,
-                                 final_window=window, moving_window=moving)
-    settings = args.settings
+    if args.final_window is not None:
+        sweep.check_int("--final-window", args.final_window, 1)
+    config = figure3.sweep_config(None, episodes, args.final_window)  # the library's rule
+    settings = sweep.check_names("--settings", args.settings, experts.SETTINGS)
     if job == "animations" and settings == list(experts.SETTINGS):
         settings = list(studies.ANIMATED)
-    kinds = args.choices if job == "sensitivity" else args.methods
-    results_dir, figures_dir = paths(job, seeds, episodes, settings, kinds,
-                                     args.results_dir, args.figures_dir)
-    results_dir = sweep.check_writable("--results-dir", results_dir)
-    figures_dir = sweep.check_writable("--figures-dir", figures_dir)
+    kinds = (sweep.check_names("--choices", args.choices, studies.SENSITIVITY)
+             if job == "sensitivity" else sweep.check_names("--methods", args.methods, runs.RUN_KINDS))
+    if job in RUNS_PER_SEED:  # every check before the disk is touched
+        figure3.check_size(RUNS_PER_SEED[job](settings, kinds), 1 if job == "animations" else seeds,
+                           config, "--seeds and --episodes")
+    results_dir, figures_dir = paths(job, seeds, episodes, settings, kinds, args.results_dir,
+                                     args.figures_dir, args.final_window)
+    writes = {"--results-dir": results_dir, "--figures-dir": figures_dir}
+    if job in ("animations", "experts-only"):  # one folder: the figures, or the lock
+        writes.pop("--results-dir" if job == "animations" else "--figures-dir")
+    folders = [sweep.check_writable(option, path) for option, path in writes.items()]
+    results_dir, figures_dir = Path(results_dir), Path(figures_dir)
     start = time.perf_counter()
-    with sweep.lock(results_dir):
+    with contextlib.ExitStack() as held:
+        for path in folders:
+            held.enter_context(sweep.lock(path))
         needs_experts = (args.experts_only or args.regenerate_experts
                          or job not in ("figure3", "quick")
                          or any(m in runs.METHODS for m in args.methods))
@@ -194,10 +250,6 @@ def _run(args):
         elif job == "targets":
             result = studies.run_targets(settings, seeds, **common)
             table, name = studies.format_targets(result), "targets.json"
-        elif job == "regime":
-            cells = [c for c in regime.CELLS if c.setting in settings]
-            result = regime.run_regime(cells, seeds, **common)
-            table, name = regime.format_regime(result), "regime.json"
         else:
             result = figure3.run_experiment(settings, kinds, seeds, **common)
             table, name = stats.format_verdict(result), "summary.json"
@@ -220,4 +272,9 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    status = main()
+    if sweep.stopping():  # skip the interpreter's finalization, in which a C extension whose
+        sys.stdout.flush()  # import the stop broke may crash; every file is already whole
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)

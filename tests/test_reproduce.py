@@ -55,12 +55,45 @@ def usage_error(argv, capsys):
     (["--regenerate-experts", "--results-dir", "/dev/null/r"], r"--results-dir /dev/null/r\b"),
     (["--seed", "3"], r"unrecognized arguments: --seed 3"),  # no abbreviated options
     (["--quic"], r"unrecognized arguments: --quic"), (["--setting", "x"], r"arguments: --setting x"),
+    (["--results-dir", ""], r"--results-dir: must name a folder, got ''"),  # not the working dir
+    (["--figures-dir", ""], r"--figures-dir: must name a folder, got ''"),
+    (["--seeds", "1", "--seeds", "2"], r"--seeds is given 2 times"),
+    (["--settings", "pendulum-mass", "--settings", "pendulum-mass"], r"--settings is given 2"),
+    (["--settings", "pendulum-mass", "pendulum-mass"], r"--settings\b.*'pendulum-mass', 'pend"),
+    (["--sensitivity", "--choices", "K=5", "K=5"], r"--choices\b.*'K=5', 'K=5'"),
+    (["--methods", "random", "random"], r"--methods\b.*'random', 'random'"),
+    (["--seeds", "1000000000000000000"], r"--seeds and --episodes: 24,0.* runs of 300 .*GiB"),
+    (["--episodes", "1000000000000"], r"--seeds and --episodes: 240 runs of 1,000,000,000,000"),
+    (["--seeds", "1000000"], r"--seeds and --episodes: 24,000,000 runs .* memory"),
+    (["--sensitivity", "--seeds", "10000000"], r"--seeds and --episodes: 720,000,000 runs"),
 ])
-def test_a_bad_option_is_a_usage_error_naming_the_option_and_the_value(argv, named, capsys,
-                                                                       no_experts, tmp_path):
-    argv = argv + ([] if "--methods" in argv else ["--methods", "random"]) + (
-        [] if "--results-dir" in argv else ["--results-dir", str(tmp_path)])
+def test_a_bad_option_is_a_usage_error_naming_the_option_and_the_value_before_any_file(
+        argv, named, capsys, no_experts, tmp_path, monkeypatch):
+    monkeypatch.setattr(figure3, "RESULTS_DIR", tmp_path / "results")
+    monkeypatch.setattr(figure3, "FIGURES_DIR", tmp_path / "figures")
     assert re.search(named, usage_error(argv, capsys))
+    assert not list(tmp_path.iterdir())  # no folder made, no lock taken
+
+
+@pytest.mark.parametrize("argv, option, job", [  # every option a job does not read
+    (["--choices", "K=5"], "--choices", "the Figure 3 reproduction"),
+    (["--quick", "--choices", "K=5"], "--choices", "--quick"),
+    (["--sensitivity", "--methods", "scotil"], "--methods", "--sensitivity"),
+    (["--targets", "--methods", "scotil"], "--methods", "--targets"),
+    (["--targets", "--choices", "K=5"], "--choices", "--targets"),
+    *[(["--animations", option, value], option, "--animations") for option, value in [
+        ("--seeds", "2"), ("--final-window", "5"), ("--methods", "scotil"),
+        ("--choices", "K=5"), ("--results-dir", "r")]],
+    *[(["--experts-only", option, *value], option, "--experts-only") for option, value in [
+        ("--seeds", ["2"]), ("--episodes", ["5"]), ("--final-window", ["5"]),
+        ("--methods", ["scotil"]), ("--choices", ["K=5"]), ("--figures-dir", ["f"]),
+        ("--quick", []), ("--sensitivity", []), ("--targets", []), ("--animations", [])]],
+])
+def test_an_option_the_job_does_not_read_is_refused_naming_the_option_and_the_job(
+        argv, option, job, capsys, no_experts, tmp_path, monkeypatch):
+    monkeypatch.setattr(figure3, "RESULTS_DIR", tmp_path)
+    err = usage_error(argv, capsys)
+    assert f"{option} is not read by {job}" in err and not list(tmp_path.iterdir()), err
 
 
 @pytest.fixture
@@ -109,7 +142,10 @@ TABLES = {"run_experiment": "format_verdict", "run_sensitivity": "format_sensiti
 def test_each_job_receives_what_its_options_say(argv, job, args, windows, loaded, jobs, tmp_path,
                                                 capsys):
     out, figs = tmp_path / "R", tmp_path / "F"
-    assert reproduce.run(argv + ["--results-dir", str(out), "--figures-dir", str(figs)]) == 0
+    folders = {"--results-dir": str(out), "--figures-dir": str(figs)}
+    job_flag = "--experts-only" if job is None else "--animations" if job == "make_animations" else None
+    folders.pop({"--experts-only": "--figures-dir", "--animations": "--results-dir"}.get(job_flag, ""), None)
+    assert reproduce.run(argv + [x for item in folders.items() for x in item]) == 0
     workers = int(argv[argv.index("--workers") + 1]) if "--workers" in argv else os.cpu_count()
     assert [name for name, _, _ in jobs] == ["ensure_experts"] * bool(loaded) + [job] * bool(job)
     if loaded:
@@ -136,6 +172,11 @@ def test_only_the_full_default_jobs_write_the_committed_figures():
     assert paths("figure3", 10, 300, *everything) == paths("targets", 10, 300, *everything) == (
         results / "full", figs) == paths("sensitivity", 6, 300, *cells)
     assert paths("quick", 3, 100, *everything) == (results / "quick",) * 2
+    assert paths("quick", 1, 2, ["pendulum-length"], ["random"]) == paths(  # not quick's folder
+        "figure3", 1, 2, ["pendulum-length"], ["random"]) != (results / "quick",) * 2
+    assert paths("quick", 3, 100, *everything, window=7)[0].name.startswith("custom-")
+    assert paths("figure3", 10, 300, *everything, window=5)[1] != figs  # its own summary
+    assert paths("figure3", 10, 300, *everything, window=30)[1] == figs  # the default window
     assert paths("animations", 1, 300, list(studies.ANIMATED), ["scotil"])[1] == figs
     assert paths("sensitivity", 2, 300, *cells)[1] != figs != paths("figure3", 9, 300, *everything)[1]
     small = paths("figure3", 1, 30, ["pendulum-length"], ["random"])
@@ -162,18 +203,41 @@ def test_a_small_run_writes_its_own_folder_and_leaves_the_committed_figures_alon
 
 
 # --- Every check before any work -------------------------------------------------------------
-def test_a_busy_results_dir_is_refused_naming_its_holder_before_experts_are_trained(
-        tmp_path, capsys, no_experts):
-    fd = os.open(tmp_path / ".sweep.lock", os.O_RDWR | os.O_CREAT)
+@pytest.mark.parametrize("busy", ["results", "figures"])  # two sweeps, one figures dir
+def test_a_busy_results_or_figures_dir_is_refused_naming_its_holder_before_experts_are_trained(
+        tmp_path, capsys, no_experts, busy):
+    (tmp_path / busy).mkdir()
+    fd = os.open(tmp_path / busy / ".sweep.lock", os.O_RDWR | os.O_CREAT)
     try:
         os.write(fd, b"4242")
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another sweep holds it
         code = reproduce.main(["--regenerate-experts", "--settings", "pendulum-length",
-                               "--results-dir", str(tmp_path)])
+                               "--results-dir", str(tmp_path / "results"),
+                               "--figures-dir", str(tmp_path / "figures")])
     finally:
         os.close(fd)
     err = capsys.readouterr().err
-    assert code == 1 and "process 4242" in err and str(tmp_path) in err
+    assert code == 1 and f"(process 4242) is running in {tmp_path / busy};" in err, err
+
+
+@pytest.mark.parametrize("blocked", [".sweep.lock", "summary.json", "figure3.png", "run"])
+def test_a_folder_where_a_file_goes_stops_the_sweep_with_one_line_and_keeps_the_saved_runs(
+        tmp_path, capsys, blocked):
+    argv = [*TINY_JOB[:5], "2", *TINY_JOB[6:], "--results-dir", str(tmp_path)]  # 2 seeds
+    config = figure3.sweep_config(None, 3)
+    runs_of = [sweep.result_file(tmp_path, runs.make_task("Pendulum", "random", s, config))
+               for s in (0, 1)]
+    path = runs_of[1] if blocked == "run" else tmp_path / blocked
+    path.mkdir()
+    assert reproduce.main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"cannot write {path}: Is a directory; ") and err.count("\n") == 1, err
+    saved = {".sweep.lock": 0, "run": 1}.get(blocked, 2)
+    assert f"{saved} of 2 runs are saved in {tmp_path} and kept" in err or blocked != "run"
+    assert "kept; run the same command again" in err
+    path.rmdir()
+    assert reproduce.main(argv) == 0
+    assert f"2 runs: {saved} already saved" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("error", [RuntimeError, ValueError])
@@ -411,3 +475,50 @@ def test_a_signal_mid_run_stops_the_sweep_with_one_line_and_no_worker_left(
     else:
         assert_one_line(code, err, signum)
         assert f"0 of 4 runs are saved in {tmp_path}; run the same command again to resume" in err
+
+
+@pytest.fixture
+def busy_machine():
+    """Three CPU-busy processes beside the test (each ends by itself within 60 s)."""
+    busy = [subprocess.Popen([sys.executable, "-c", "import time\nend = time.time() + 60\n"
+                              "while time.time() < end: pass"]) for _ in range(3)]
+    yield
+    for proc in busy:
+        proc.kill()
+        proc.wait()
+
+
+def handles_sigterm(proc):  # the script's first statements have run: its handler is set
+    status = Path(f"/proc/{proc.pid}/status").read_text()
+    caught = int(next(line for line in status.splitlines() if line.startswith("SigCgt:")).split()[1], 16)
+    return bool(caught >> (signal.SIGTERM - 1) & 1)
+
+
+@LINUX
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.0, 0.04, 0.08, 0.16])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_from_the_scripts_first_statement_on_exits_with_one_line_under_load(
+        copy, tmp_path, busy_machine, signum, delay):
+    proc = start(command(copy, tmp_path, *TINY_JOB), env_of(copy), handles_sigterm)
+    time.sleep(delay)
+    proc.send_signal(signum)
+    assert_one_line(*stopped(proc), signum)
+
+
+@LINUX
+@pytest.mark.slow
+def test_a_full_disk_stops_the_command_with_one_line_and_the_rerun_reuses_the_saved_runs(
+        copy, tmp_path):
+    import resource
+
+    argv = command(copy, tmp_path, "--settings", "pendulum-length", "--methods", "random",
+                   "scotil", "--seeds", "2", "--episodes", "3", "--workers", "1")
+    done = subprocess.run(argv, env=env_of(copy), capture_output=True, text=True, timeout=120,
+                          preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (8000,) * 2))
+    # files of 8 kB at most: the controls' runs (2 kB) fit, an imitation run (20 kB) does not
+    assert done.returncode == 1 and done.stderr.count("\n") == 1, done.stderr
+    assert re.match(rf"cannot write {tmp_path}/pendulum-length__scotil__seed00\d__\w+\.npz: File "
+                    rf"too large; 2 of 4 runs are saved in {tmp_path} and kept", done.stderr)
+    done = subprocess.run(argv, env=env_of(copy), capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "4 runs: 2 already saved, 2 to compute" in done.stdout
