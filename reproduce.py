@@ -38,13 +38,13 @@ import json
 import time
 from pathlib import Path
 
-from experiment import experts, figure3, runs, stats, studies, sweep
+from experiment import experts, figure3, regime, runs, stats, studies, sweep
 
 QUICK = {"seeds": 3, "episodes": 100}
 """`--quick`: the reduced sweep for a first look and for CI."""
 FULL = {"seeds": 10, "episodes": runs.ExperimentConfig.episodes}
 """The full default reproduction: the only sweep that writes the committed figures/."""
-JOBS = ("figure3", "quick", "sensitivity", "targets", "animations")
+JOBS = ("figure3", "quick", "sensitivity", "targets", "regime", "animations")
 _ANY = {"--workers", "--regenerate-experts"}
 _SWEPT = _ANY | {"--seeds", "--episodes", "--final-window", "--settings", "--results-dir",
                  "--figures-dir"}
@@ -53,6 +53,7 @@ READS = {
     "quick": _SWEPT | {"--quick", "--methods"},
     "sensitivity": _SWEPT | {"--sensitivity", "--choices"},
     "targets": _SWEPT | {"--targets"},
+    "regime": _SWEPT | {"--regime"},
     "animations": _ANY | {"--animations", "--episodes", "--settings", "--figures-dir"},
     "experts-only": _ANY | {"--experts-only", "--settings", "--results-dir"},  # the lock's
 }
@@ -91,6 +92,9 @@ def parser():
     job.add_argument("--targets", action="store_true",
                      help="the targets study from the saved runs of the same sweep: where "
                      "each agent ends, nearer the experts' mixture or their barycenter")
+    job.add_argument("--regime", action="store_true",
+                     help="the regime map: SMMOTIL − SCOTIL against the separation of their "
+                     "targets, Figure 3's cells and two knobs that move the targets apart")
     job.add_argument("--animations", action="store_true",
                      help="GIFs of the experts and of a trained SCOTIL and SMMOTIL agent")
     p.add_argument("--seeds", type=int, default=None,
@@ -134,6 +138,7 @@ def full_default(job, seeds, episodes, settings, kinds, window=None):
         "quick": (QUICK["seeds"], QUICK["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "figure3": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "targets": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
+        "regime": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "sensitivity": (studies.SENSITIVITY_SEEDS, FULL["episodes"], list(experts.SETTINGS),
                         list(studies.SENSITIVITY)),
         "animations": (seeds, FULL["episodes"], list(studies.ANIMATED), list(kinds)),
@@ -152,7 +157,7 @@ def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=N
         if default:
             results_dir = figure3.RESULTS_DIR / ("full" if full else "quick")
         else:
-            job_key = "figure3" if job in ("quick", "targets") else job  # Figure 3's runs
+            job_key = "figure3" if job in ("quick", "targets", "regime") else job  # Figure 3's runs
             key = [job_key, seeds, episodes, list(settings), list(kinds)]
             if window not in (None, min(runs.ExperimentConfig.final_window, episodes)):
                 key.append(window)
@@ -250,6 +255,10 @@ def _run(args, job):
         elif job == "targets":
             result = studies.run_targets(settings, seeds, **common)
             table, name = studies.format_targets(result), "targets.json"
+        elif job == "regime":
+            cells = [c for c in regime.CELLS if c.setting in settings]
+            result = regime.run_regime(cells, seeds, **common)
+            table, name = regime.format_regime(result), "regime.json"
         else:
             result = figure3.run_experiment(settings, kinds, seeds, **common)
             table, name = stats.format_verdict(result), "summary.json"
