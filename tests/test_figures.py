@@ -151,3 +151,16 @@ def test_a_failed_figure_write_leaves_no_temporary(tmp_path, monkeypatch):
                                                                    "to_barycenter": [1.0]}}}}},
                              tmp_path)
     assert not list(tmp_path.iterdir())
+
+
+def test_the_readme_verdict_table_is_the_committed_summarys_number_for_number():
+    """The README's verdict (interval and words per panel) is read from figures/summary.json:
+    a rerun that moves a number or a word without the README following fails here."""
+    from experiment.figure3 import FIGURES_DIR, REPO_DIR
+    summary = json.loads((FIGURES_DIR / "summary.json").read_text())
+    readme = (REPO_DIR / "README.md").read_text()
+    for panel, entry in summary["settings"].items():
+        d = entry["smmotil_minus_scotil"]
+        row = (f"| {panel} | {d['difference']:+.1f} [{d['ci_low']:+.1f}, {d['ci_high']:+.1f}] | "
+               f"{d['verdict']} |")
+        assert row in readme.splitlines(), row
