@@ -164,3 +164,18 @@ def test_the_readme_verdict_table_is_the_committed_summarys_number_for_number():
         row = (f"| {panel} | {d['difference']:+.1f} [{d['ci_low']:+.1f}, {d['ci_high']:+.1f}] | "
                f"{d['verdict']} |")
         assert row in readme.splitlines(), row
+
+
+def test_the_readme_regime_answer_is_the_committed_maps_number_for_number():
+    """The README says no cell favours SMMOTIL and cites the far cells that survive Holm, each
+    as "<SMMOTIL − SCOTIL> at <separation>": both are read from figures/regime.json."""
+    from experiment.figure3 import FIGURES_DIR, REPO_DIR
+    cells = json.loads((FIGURES_DIR / "regime.json").read_text())["cells"].values()
+    readme = (REPO_DIR / "README.md").read_text().replace("\n", " ")
+    assert "No regime favours SMMOTIL" in readme
+    assert all(c["score"]["ci_low"] <= 0 for c in cells)
+    far = [c for c in cells if c["separation"] > 1 and c["score"]["holm_significant"]]
+    assert far
+    for c in far:
+        cited = f"{c['score']['difference']:+.1f} at {c['separation']:.1f}".replace("-", "−")
+        assert cited in readme, cited
