@@ -416,6 +416,33 @@ def test_load_names_a_damaged_or_foreign_file_and_keeps_the_action_start(tmp_pat
         dq.DQNAgent.load(tmp_path / "missing")
 
 
+class _StartEnv(_CounterEnv):
+    """_CounterEnv whose actions are Discrete(3, start=-1): -1, 0, 1, and nothing else."""
+    action_space = envs.Discrete(3, start=-1)
+
+    def step(self, action):
+        assert action in (-1, 0, 1), action
+        self.given.append(action)
+        return super().step(action)
+
+
+def test_train_drives_a_discrete_start_and_replay_holds_the_q_index(tmp_path):
+    env = _StartEnv(length=20)
+    env.given = []
+    cfg = dq.DQNConfig(seed=0, learning_starts=10, batch_size=4, eval_every=1, eval_episodes=1)
+    hist, agent = dq.train(env, cfg, episodes=3)
+    assert set(env.given) == {-1, 0, 1} and agent.action_start == -1
+    assert set(agent.buffer.stored()["action"].tolist()) == {0, 1, 2}       # Q's indices
+    assert agent.greedy_action(np.zeros(2)) == agent.q_values(np.zeros(2)).argmax() - 1
+    path = agent.save(tmp_path / "a")
+    with np.load(path) as z:                                                 # a file from before
+        np.savez(path, **{k: z[k] for k in z if k != "action_start"})        # action_start
+    assert dq.DQNAgent.load(path).action_start == 0
+    plain = _CounterEnv()
+    with pytest.raises(ValueError, match=r"eval_env.*\(2, 3, -1\).*\(2, 3, 0\)"):
+        dq.train(env, cfg, episodes=1, eval_env=plain)
+
+
 def test_a_non_finite_td_loss_stops_training_naming_the_reward_scale_and_lr():
     with pytest.raises(FloatingPointError, match=r"(?s)reward_scale=1\.0.*lr=0\.001"), \
             np.errstate(over="ignore", invalid="ignore"):
@@ -515,6 +542,7 @@ _BAD_CALLS = [
     (lambda: dq.DQNAgent(0, 2), ValueError, "obs_dim", "0"),
     (lambda: dq.DQNAgent(4, 0), ValueError, "n_actions", "0"),
     (lambda: dq.DQNAgent(4, 2, config={}), TypeError, "config", "dict"),
+    (lambda: dq.DQNAgent(4, 2, action_start=0.5), TypeError, "action_start", "0.5"),
     (lambda: dq.DQNAgent(4, 2).greedy_action(np.zeros(3)), ValueError, "obs", "([0., 0., 0.])"),
     (lambda: dq.DQNAgent(4, 2).greedy_action([0.0, np.nan, 0.0, 0.0]), ValueError, "obs", "nan"),
     (lambda: dq.DQNAgent(4, 2).save(3), TypeError, "path", "3"),
