@@ -812,6 +812,22 @@ def test_unknown_keyword_names_the_accepted_ones_and_the_closest():
             build()
 
 
+def test_an_unknown_keyword_without_a_close_one_suggests_nothing():
+    with pytest.raises(TypeError, match="'colour'") as raised:
+        make("CartPole", colour="red")
+    assert "did you mean" not in str(raised.value)
+
+
+def test_the_continuous_pendulum_takes_every_torque_of_its_box_and_nothing_beyond():
+    env = started("Pendulum", continuous=True)
+    assert env.action_space == envs.Box([-2.0], [2.0])
+    for u in (-2.0, 0.0, 2.0):                                   # both bounds included
+        env.step([u])
+    for u in (-2.000001, 2.000001):
+        with pytest.raises(ValueError, match="action"):
+            env.step([u])
+
+
 def test_a_step_that_would_give_a_non_finite_state_raises_naming_the_parameters():
     env = started("CartPole", length=1e-300)         # each step multiplies θ̇ by ~1e300
     with pytest.raises(FloatingPointError, match=r"length=1e-300.*non-finite"):
