@@ -6,7 +6,9 @@ system. Written with matplotlib's animation module and its Pillow writer (Pillow
 matplotlib). Test: ``pytest tests/test_animations.py``.
 """
 
+import contextlib
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -80,11 +82,18 @@ def animate(trajectories, env_name, lengths, titles, path, fps=20, stride=2):
 
     anim = FuncAnimation(fig, frame, frames=n_frames, blit=False)
     path = Path(path)
-    tmp = path.with_name(path.stem + ".tmp.gif")       # the writer needs a real file name
+    # written whole under a name only this code makes (the writer needs one ending in .gif),
+    # then renamed; a killed run's is removed by the next sweep's lock, as sweep.py's are
     try:
-        anim.save(tmp, writer=PillowWriter(fps=fps))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                                   suffix=sweep.TMP_SUFFIX + ".gif")
+        os.close(fd)
+        try:
+            anim.save(tmp, writer=PillowWriter(fps=fps))
+            os.replace(tmp, path)
+        finally:
+            with contextlib.suppress(OSError):           # renamed, or its folder is gone
+                os.unlink(tmp)
+    except OSError as err:
+        raise sweep.SaveFailed(path, err.strerror or str(err)) from None
     return n_frames

@@ -448,7 +448,7 @@ def lock(folder, progress=print):
             os.pwrite(fd, str(os.getpid()).encode(), 0)
         except OSError as err:
             raise SaveFailed(path, _cause(err)) from None
-        for tmp in Path(folder).glob(f".*{TMP_SUFFIX}"):  # left by a killed sweep
+        for tmp in Path(folder).glob(f".*{TMP_SUFFIX}*"):  # left by a killed sweep (a GIF's: .gif)
             tmp.unlink()
         _HELD.add(path)
         try:

@@ -1,9 +1,12 @@
 """Tests of experiment/animations.py: a tiny GIF has the promised frames, is written
 atomically, and bad input is refused naming the argument."""
 
+import re
+
 import numpy as np
 import pytest
 
+from experiment import sweep
 from experiment.animations import animate
 
 PIL = pytest.importorskip("PIL.Image", reason="Pillow comes with matplotlib")
@@ -49,3 +52,12 @@ def test_bad_input_is_refused_naming_the_argument_and_the_value(tmp_path, kwargs
     with pytest.raises(error, match=shown):
         animate(**args)
     assert not any(tmp_path.iterdir())
+
+
+def test_a_gif_that_cannot_be_written_stops_naming_it_and_leaves_the_folder_as_it_was(tmp_path):
+    (tmp_path / "two.tmp.gif").write_bytes(b"a user's file")
+    (tmp_path / "two.gif").mkdir()                            # a folder where the GIF goes
+    with pytest.raises(sweep.SaveFailed, match=re.escape(str(tmp_path / "two.gif"))):
+        animate([_swing(3)], "Pendulum", [1.0], ["a"], tmp_path / "two.gif")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["two.gif", "two.tmp.gif"]
+    assert (tmp_path / "two.tmp.gif").read_bytes() == b"a user's file"
