@@ -9,6 +9,7 @@ package composes them into the paper's experiment. Read it in this order:
     stats.py       bootstrap intervals, the verdicts, Holm's correction, the tables
     figures.py     the plots, drawn from the saved JSON
     studies.py     the sensitivity study, the targets study, the animations
+    regime.py      the regime map: SMMOTIL − SCOTIL as the mixture and barycenter move apart
     animations.py  the GIF writer
     sweep.py       saved runs, digests, the pool, the lock, clean stops (knows nothing of the paper)
     benchmarks.py  speed beside Gymnasium, POT and PyTorch: `python -m experiment.benchmarks`
