@@ -63,6 +63,7 @@ RUNS_PER_SEED = {
     "quick": lambda settings, kinds: len(settings) * len(kinds),
     "sensitivity": lambda settings, kinds: len(settings) * len(kinds) * len(runs.METHODS),
     "targets": lambda settings, kinds: (len(settings) + 1) * len(runs.METHODS),
+    "regime": lambda settings, kinds: regime.runs_per_seed(regime.cells_for(settings)),
     "animations": lambda settings, kinds: len(settings) * len(runs.METHODS),  # seeds: 1
 }
 """How many runs a job holds per seed, for figure3.check_size (at most)."""
@@ -256,8 +257,7 @@ def _run(args, job):
             result = studies.run_targets(settings, seeds, **common)
             table, name = studies.format_targets(result), "targets.json"
         elif job == "regime":
-            cells = [c for c in regime.CELLS if c.setting in settings]
-            result = regime.run_regime(cells, seeds, **common)
+            result = regime.run_regime(regime.cells_for(settings), seeds, **common)
             table, name = regime.format_regime(result), "regime.json"
         else:
             result = figure3.run_experiment(settings, kinds, seeds, **common)

@@ -10,6 +10,7 @@ pendulum-length and cartpole-length (KNOB_SETTINGS), everything else as in Figur
     ensure_spread_experts        -- their experts, trained as Table 1's, cached in data/
     separation                   -- x: SW2²(mixture, barycenter), standardised units
     Cell, CELLS, CHOSEN          -- the cells of the map, chosen by their measured separation
+    cells_for, runs_per_seed     -- the cells on some panels; the runs they hold per seed
     run_regime, format_regime    -- y: SMMOTIL − SCOTIL of the final score per cell, and where
                                     the final agents end; writes regime.json and regime.png
     plot_regime, plot_picture    -- the map; one cell's targets and agents in a plane
@@ -363,6 +364,18 @@ true reward on the agent's dynamics, and the random policy (the map's y is SMMOT
 over their difference)."""
 
 
+def cells_for(settings):
+    """The cells of CELLS on `settings` (panels), in the map's order."""
+    return [c for c in CELLS if c.setting in settings]
+
+
+def runs_per_seed(cells):
+    """Runs the map holds per seed: both methods in every cell, and the SCALE controls once
+    per environment of the cells."""
+    env_names = {experts.SETTINGS[c.setting][0] for c in cells}
+    return len(cells) * len(runs.METHODS) + len(env_names) * len(SCALE)
+
+
 def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None,
                results_dir=RESULTS_DIR / "full", figures_dir=None, config=None,
                expert_sets=None, spread_sets=None, progress=print):
@@ -391,9 +404,8 @@ def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None
                  results_dir=results_dir, figures_dir=figures_dir, config=config,
                  expert_sets=expert_sets, progress=progress)
     env_names = list(dict.fromkeys(experts.SETTINGS[g][0] for g in settings))
-    per_seed = len(cells) * len(runs.METHODS) + len(env_names) * len(SCALE)
     with prepared(sweep.check_names("settings", settings, experts.SETTINGS), args,
-                  runs_per_seed=per_seed) as sw:
+                  runs_per_seed=runs_per_seed(cells)) as sw:
         seeds, config = sw.seeds, sw.config
         start = time.perf_counter()
         if spread_sets is None:

@@ -66,6 +66,7 @@ def usage_error(argv, capsys):
     (["--episodes", "1000000000000"], r"--seeds and --episodes: 240 runs of 1,000,000,000,000"),
     (["--seeds", "1000000"], r"--seeds and --episodes: 24,000,000 runs .* memory"),
     (["--sensitivity", "--seeds", "10000000"], r"--seeds and --episodes: 720,000,000 runs"),
+    (["--regime", "--seeds", "10000000"], r"--seeds and --episodes: 340,000,000 runs"),
 ])
 def test_a_bad_option_is_a_usage_error_naming_the_option_and_the_value_before_any_file(
         argv, named, capsys, no_experts, tmp_path, monkeypatch):
