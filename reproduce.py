@@ -129,11 +129,16 @@ def parser():
     return p
 
 
+def chosen_window(window, episodes):
+    """`--final-window` when it differs from the default for `episodes`, else None."""
+    return None if window in (None, min(runs.ExperimentConfig.final_window, episodes)) else window
+
+
 def full_default(job, seeds, episodes, settings, kinds, window=None):
     """True for the jobs whose output is committed in figures/ (the full reproduction,
     sensitivity study, targets study and animations) and for `--quick` with every option
     at its default; `window`: the final window, None or its default for the run length."""
-    if window not in (None, min(runs.ExperimentConfig.final_window, episodes)):
+    if chosen_window(window, episodes) is not None:
         return False
     defaults = {
         "quick": (QUICK["seeds"], QUICK["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
@@ -160,7 +165,7 @@ def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=N
         else:
             job_key = "figure3" if job in ("quick", "targets", "regime") else job  # Figure 3's runs
             key = [job_key, seeds, episodes, list(settings), list(kinds)]
-            if window not in (None, min(runs.ExperimentConfig.final_window, episodes)):
+            if chosen_window(window, episodes) is not None:
                 key.append(window)
             key = json.dumps(key)
             results_dir = figure3.RESULTS_DIR / f"custom-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
