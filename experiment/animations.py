@@ -95,5 +95,5 @@ def animate(trajectories, env_name, lengths, titles, path, fps=20, stride=2):
             with contextlib.suppress(OSError):           # renamed, or its folder is gone
                 os.unlink(tmp)
     except OSError as err:
-        raise sweep.SaveFailed(path, err.strerror or str(err)) from None
+        raise sweep.SaveFailed(path, err) from None
     return n_frames

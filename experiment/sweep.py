@@ -48,9 +48,11 @@ files this code ever removes from a user's folder (`lock`, after a killed sweep)
 class SaveFailed(RuntimeError):
     """A file could not be written (a full disk, a file-size limit, its folder removed or
     read-only, a folder where the file should be): the sweep stops at once, and every file
-    written before it is kept. `path` is the file, `cause` the system's reason."""
+    written before it is kept. `path` is the file, `cause` the system's reason (an OSError
+    is put in words)."""
 
     def __init__(self, path, cause, kept="every run and file saved before it is kept"):
+        cause = _cause(cause) if isinstance(cause, OSError) else cause
         super().__init__(f"cannot write {path}: {cause}; {kept}; run the same command "
                          f"again to resume once the cause is fixed")
         self.path, self.cause = Path(path), cause
