@@ -269,9 +269,7 @@ def cell_experts(cell, expert_sets, spread_sets):
     full = (expert_sets[cell.setting] if cell.spread == 1
             else spread_sets[cell.setting, cell.spread])
     if cell.ablation:
-        keep = [i for i in range(len(full.states)) if i != studies.DEGENERATE[1]]
-        return experts.ExpertSet(cell.setting, tuple(full.states[i] for i in keep),
-                                 tuple(full.meta[i] for i in keep))
+        return studies.without_expert(full, studies.DEGENERATE[1])
     if cell.cut is not None:  # spreading keeps the order of the log-distances to the agent
         return cut_expert(full, farthest_expert(cell.setting), cell.cut)
     return full

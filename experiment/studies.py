@@ -123,6 +123,14 @@ DEGENERATE = ("cartpole-mass", 0)
 demonstration has 2 states."""
 
 
+def without_expert(expert_set, index):
+    """`expert_set` (an ExpertSet) without its expert `index`: the others' demonstrations and
+    meta, in order (the targets study's and the regime map's four-expert ablation)."""
+    keep = [i for i in range(len(expert_set.states)) if i != index]
+    return experts.ExpertSet(expert_set.setting, tuple(expert_set.states[i] for i in keep),
+                             tuple(expert_set.meta[i] for i in keep))
+
+
 def target_distances(states, demonstrations, rng, draws=TARGET_DRAWS, K=50):
     """Sliced W2² (standardised by the pooled demonstrations, K directions, mean of `draws`
     draws) from the states `states` (n, d) to the experts' mixture (the pooled
@@ -177,10 +185,7 @@ def run_targets(settings=tuple(experts.SETTINGS), seeds=10, episodes=None, execu
         panels = dict(expert_sets)
         ablate, left_out = DEGENERATE
         if ablate in settings:
-            full = expert_sets[ablate]
-            keep = [i for i in range(len(full.states)) if i != left_out]
-            panels[ablate + "-4experts"] = experts.ExpertSet(
-                ablate, tuple(full.states[i] for i in keep), tuple(full.meta[i] for i in keep))
+            panels[ablate + "-4experts"] = without_expert(expert_sets[ablate], left_out)
         tasks = {}
         for name, expert_set in panels.items():
             for m in runs.METHODS:
