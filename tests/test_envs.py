@@ -44,9 +44,8 @@ def started(name, **params):
 
 
 def gymnasium():
-    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
-    envs.register_gymnasium()   # this file imported envs before gymnasium
-    return gym
+    # the import registers the ids: envs, imported above, waits for gymnasium to be imported
+    return pytest.importorskip("gymnasium", reason=GYM_REASON)
 
 
 # ---- Gymnasium 1.4's classic-control envs as oracles ----
