@@ -96,6 +96,16 @@ class Sweep:
     progress: object = print
     """Called with each progress line."""
 
+    def run_all(self, tasks):
+        """``(results, computed)`` of sweep.run_tasks on this (checked) sweep's folder, pool
+        and progress lines; a study needs every run, so a failed run raises RuntimeError."""
+        results, failures, computed = sweep.run_tasks(tasks, self.results_dir, self.executor,
+                                                      self.workers, self.progress,
+                                                      runs.final_score(self.config))
+        if failures:
+            raise RuntimeError("runs failed: " + "; ".join(map(str, failures)))
+        return results, computed
+
 
 @contextlib.contextmanager
 def prepared(settings, sweep_args, experts_needed=True, runs_per_seed=None):

@@ -423,11 +423,7 @@ def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None
             for kind in SCALE:
                 for s in seeds:
                     tasks[env_name, kind, s] = runs.make_task(env_name, kind, s, config)
-        results, failures, computed = sweep.run_tasks(tasks, sw.results_dir, sw.executor,
-                                                      sw.workers, sw.progress,
-                                                      runs.final_score(config))
-        if failures:
-            raise RuntimeError("runs failed: " + "; ".join(map(str, failures)))
+        results, computed = sw.run_all(tasks)
 
         def final(key):
             return float(np.mean(results[key]["return"][-config.final_window:]))

@@ -87,10 +87,7 @@ def run_sensitivity(settings=tuple(experts.SETTINGS), choices=tuple(SENSITIVITY)
             for m in runs.METHODS:
                 for s in seeds:
                     tasks[c, g, m, s] = runs.make_task(g, m, s, cfg, expert_sets[g])
-        results, failures, computed = sweep.run_tasks(tasks, sw.results_dir, sw.executor, sw.workers,
-                                                      sw.progress, runs.final_score(base))
-        if failures:
-            raise RuntimeError("runs failed: " + "; ".join(map(str, failures)))
+        results, computed = sw.run_all(tasks)
         rng = np.random.default_rng(np.random.SeedSequence([len(seeds), base.bootstrap_samples]))
         cells = {g: {} for g in settings}
         for g in settings:
@@ -192,10 +189,7 @@ def run_targets(settings=tuple(experts.SETTINGS), seeds=10, episodes=None, execu
                 for s in seeds:
                     tasks[name, m, s] = runs.make_task(expert_set.setting, m, s, config,
                                                        expert_set, name=name)
-        results, failures, computed = sweep.run_tasks(tasks, sw.results_dir, sw.executor, sw.workers,
-                                                      sw.progress, runs.final_score(config))
-        if failures:
-            raise RuntimeError("runs failed: " + "; ".join(map(str, failures)))
+        results, computed = sw.run_all(tasks)
         rng = np.random.default_rng(np.random.SeedSequence([len(seeds), 20]))
         out = {"seeds": seeds, "draws": TARGET_DRAWS, "greedy_seeds": list(runs.GREEDY_SEEDS),
                "panels": {}, "code": sweep.code_digests(runs.code_files("smmotil"))}
