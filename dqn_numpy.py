@@ -410,7 +410,6 @@ def env_dims(env, name="env"):
     """(obs_dim, n_actions) of ``env``: its ``obs_dim``/``n_actions`` (envs.py) or its Gymnasium
     spaces, a 1-D observation Box and a Discrete(n, start) action space (actions start..start+n−1,
     ``action_space.start`` the agent's action_start in `train`); errors blame the argument ``name``."""
-    space = getattr(env, "action_space", None)
     if hasattr(env, "obs_dim") and hasattr(env, "n_actions"):
         return int(env.obs_dim), int(env.n_actions)
     observations = getattr(env, "observation_space", None)
@@ -419,6 +418,7 @@ def env_dims(env, name="env"):
         raise TypeError(f"{name} must have obs_dim and n_actions, or Gymnasium spaces with a 1-D "
                         f"observation Box (one env, not a vector env), got "
                         f"{env if observations is None else observations!r}")
+    space = getattr(env, "action_space", None)
     if "Discrete" not in [c.__name__ for c in type(space).__mro__]:
         raise TypeError(f"{name} must have a Discrete action space (the DQN picks one of n "
                         f"actions), got {space!r}: continuous actions (a Box) must be "

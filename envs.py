@@ -269,9 +269,15 @@ class _Env:
         self._state, self._elapsed, self._ended = None, 0, "before reset()"
         self._figure = self._pose = None                # render's figure, made on first use
 
-    max_steps = property(lambda self: self._max_steps,
-                         doc="Truncation horizon (steps); None: never (TimeLimit's job).")
-    elapsed_steps = property(lambda self: self._elapsed, doc="Steps taken in this episode.")
+    @property
+    def max_steps(self):
+        """Truncation horizon (steps); None: never (TimeLimit's job)."""
+        return self._max_steps
+
+    @property
+    def elapsed_steps(self):
+        """Steps taken in this episode."""
+        return self._elapsed
 
     @property
     def n_actions(self):
@@ -283,8 +289,15 @@ class _Env:
         space = self.action_space
         return _checked_action(action, int(space.n), int(space.start))
 
-    obs_dim = property(lambda self: self.observation_space.shape[0], doc="Observation length.")
-    unwrapped = property(lambda self: self, doc="The env itself, under any wrappers.")
+    @property
+    def obs_dim(self):
+        """Observation length."""
+        return self.observation_space.shape[0]
+
+    @property
+    def unwrapped(self):
+        """The env itself, under any wrappers."""
+        return self
 
     @property
     def np_random(self):
@@ -483,13 +496,30 @@ class Pendulum(_Env):
                              else Discrete(len(self._torques)))
         self.observation_space = Box([-1.0, -1.0, -self.max_speed], [1.0, 1.0, self.max_speed])
 
-    length = property(lambda self: self._length)
-    mass = property(lambda self: self._mass)
-    gravity = property(lambda self: self._gravity)
-    torques = property(lambda self: self._torques,
-                       doc="The torque of each discrete action (N m); None where ``continuous``.")
-    continuous = property(lambda self: self._torques is None)
-    version = property(lambda self: self._version)
+    @property
+    def length(self):
+        return self._length
+
+    @property
+    def mass(self):
+        return self._mass
+
+    @property
+    def gravity(self):
+        return self._gravity
+
+    @property
+    def torques(self):
+        """The torque of each discrete action (N m); None where ``continuous``."""
+        return self._torques
+
+    @property
+    def continuous(self):
+        return self._torques is None
+
+    @property
+    def version(self):
+        return self._version
 
     @property
     def gravity_coefficient(self):
@@ -614,10 +644,22 @@ class CartPole(_Env):
         high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
         self.observation_space = Box(-np.array(high), high)
 
-    length = property(lambda self: self._length)
-    masscart = property(lambda self: self._masscart)
-    masspole = property(lambda self: self._masspole)
-    gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
+    @property
+    def length(self):
+        return self._length
+
+    @property
+    def masscart(self):
+        return self._masscart
+
+    @property
+    def masspole(self):
+        return self._masspole
+
+    @property
+    def gravity(self):
+        """Gravitational acceleration g (m/s²)."""
+        return self._gravity
 
     @property
     def total_mass(self):
