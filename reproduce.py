@@ -61,8 +61,8 @@ READS = {
 RUNS_PER_SEED = {
     "figure3": lambda settings, kinds: len(settings) * len(kinds),
     "quick": lambda settings, kinds: len(settings) * len(kinds),
-    "sensitivity": lambda settings, kinds: len(settings) * len(kinds) * len(runs.METHODS),
-    "targets": lambda settings, kinds: (len(settings) + 1) * len(runs.METHODS),
+    "sensitivity": lambda settings, kinds: studies.sensitivity_runs_per_seed(settings, kinds),
+    "targets": lambda settings, kinds: studies.targets_runs_per_seed(settings),
     "regime": lambda settings, kinds: regime.runs_per_seed(regime.cells_for(settings)),
     "animations": lambda settings, kinds: len(settings) * len(runs.METHODS),  # seeds: 1
 }

@@ -4,6 +4,8 @@ and animations of the experts and agents.
     SENSITIVITY, run_sensitivity   -- SMMOTIL − SCOTIL with each open choice changed alone
     target_distances, run_targets  -- nearer the experts' mixture (SCOTIL's target) or their
                                       barycenter (SMMOTIL's)? plus the four-expert ablation
+    sensitivity_runs_per_seed,     -- the runs each study holds per seed (its memory check)
+    targets_runs_per_seed
     make_animations                -- GIFs of the experts and of trained agents
 
 Each study goes through runs.make_task and sweep.run_tasks, so its runs are saved,
@@ -60,6 +62,12 @@ SENSITIVITY_SEEDS = 6
 """Seeds per cell of the sensitivity study."""
 
 
+def sensitivity_runs_per_seed(settings, choices):
+    """Runs the sensitivity study holds per seed, at most (a choice skips the panels of the
+    other environment): both methods with every choice on every panel."""
+    return len(settings) * len(choices) * len(runs.METHODS)
+
+
 def run_sensitivity(settings=tuple(experts.SETTINGS), choices=tuple(SENSITIVITY),
                     seeds=SENSITIVITY_SEEDS, episodes=None, executor=None, workers=None,
                     results_dir=RESULTS_DIR / "full", figures_dir=None, config=None,
@@ -76,7 +84,8 @@ def run_sensitivity(settings=tuple(experts.SETTINGS), choices=tuple(SENSITIVITY)
     args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
                  results_dir=results_dir, figures_dir=figures_dir, config=config,
                  expert_sets=expert_sets, progress=progress)
-    with prepared(settings, args) as sw:
+    per_seed = sensitivity_runs_per_seed(settings, choices)
+    with prepared(settings, args, runs_per_seed=per_seed) as sw:
         seeds, base, expert_sets = sw.seeds, sw.config, sw.expert_sets
         start = time.perf_counter()
         cells_of = [(c, g) for c in choices for g in settings
@@ -163,6 +172,12 @@ def _nearness_verdict(test):
     return "no significant difference (mechanism not supported)"
 
 
+def targets_runs_per_seed(settings):
+    """Runs the targets study holds per seed, at most: both methods on every panel and on
+    the ablation."""
+    return (len(settings) + 1) * len(runs.METHODS)
+
+
 def run_targets(settings=tuple(experts.SETTINGS), seeds=10, episodes=None, executor=None,
                 workers=None, results_dir=RESULTS_DIR / "full", figures_dir=None,
                 config=None, expert_sets=None, progress=print):
@@ -176,7 +191,7 @@ def run_targets(settings=tuple(experts.SETTINGS), seeds=10, episodes=None, execu
     args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
                  results_dir=results_dir, figures_dir=figures_dir, config=config,
                  expert_sets=expert_sets, progress=progress)
-    with prepared(settings, args) as sw:
+    with prepared(settings, args, runs_per_seed=targets_runs_per_seed(settings)) as sw:
         seeds, config, expert_sets = sw.seeds, sw.config, sw.expert_sets
         start = time.perf_counter()
         panels = dict(expert_sets)

@@ -157,6 +157,17 @@ def test_run_sensitivity_checks_its_arguments_first(tmp_path, monkeypatch, kwarg
 
 
 # --- targets: distances to the experts' mixture and barycenter ----------------------------
+@pytest.mark.parametrize("study, runs_counted", [
+    (lambda **k: studies.run_sensitivity(["pendulum-length"], ["default"], **k), "20,000,000"),
+    (lambda **k: studies.run_targets(["pendulum-length"], **k), "40,000,000")])   # + ablation
+def test_a_study_refuses_more_runs_than_memory_holds_counting_its_own_runs(
+        study, runs_counted, tmp_path, monkeypatch):
+    monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
+    with pytest.raises(ValueError, match=rf"\bseeds\b.*: {runs_counted} runs .*memory"):
+        study(seeds=10**7, results_dir=tmp_path, config=TINY, expert_sets=SETS, progress=quiet)
+    assert not list(tmp_path.iterdir())                     # before any folder or lock
+
+
 def test_target_distances_are_zero_to_their_own_mixture_and_the_mixture_for_identical_experts():
     rng = np.random.default_rng(0)
     demos = [rng.normal(size=(50, 2)) for _ in range(3)]
