@@ -52,15 +52,11 @@ class SaveFailed(RuntimeError):
     is put in words)."""
 
     def __init__(self, path, cause, kept="every run and file saved before it is kept"):
-        cause = _cause(cause) if isinstance(cause, OSError) else cause
+        if isinstance(cause, OSError):  # its reason in words, without the path
+            cause = cause.strerror or str(cause)  # "No space left on device"
         super().__init__(f"cannot write {path}: {cause}; {kept}; run the same command "
                          f"again to resume once the cause is fixed")
         self.path, self.cause = Path(path), cause
-
-
-def _cause(err):
-    """An OSError's reason in words ("No space left on device"), without the path."""
-    return err.strerror or str(err) if isinstance(err, OSError) else str(err)
 
 
 def atomic_write(path, write):
@@ -71,7 +67,7 @@ def atomic_write(path, write):
     try:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
     except OSError as err:
-        raise SaveFailed(path, _cause(err)) from None
+        raise SaveFailed(path, err) from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -81,7 +77,7 @@ def atomic_write(path, write):
         with contextlib.suppress(OSError):  # the folder may be gone
             os.unlink(tmp)
         if isinstance(err, OSError) and err.errno is not None:  # the disk, not `write`'s logic
-            raise SaveFailed(path, _cause(err)) from None
+            raise SaveFailed(path, err) from None
         raise
 
 
@@ -433,7 +429,7 @@ def lock(folder, progress=print):
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as err:
-        raise SaveFailed(path, _cause(err)) from None
+        raise SaveFailed(path, err) from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -449,7 +445,7 @@ def lock(folder, progress=print):
             os.ftruncate(fd, 0)
             os.pwrite(fd, str(os.getpid()).encode(), 0)
         except OSError as err:
-            raise SaveFailed(path, _cause(err)) from None
+            raise SaveFailed(path, err) from None
         for tmp in Path(folder).glob(f".*{TMP_SUFFIX}*"):  # left by a killed sweep (a GIF's: .gif)
             tmp.unlink()
         _HELD.add(path)
