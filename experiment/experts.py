@@ -9,6 +9,7 @@ observations s_1..s_T; and a JSON string `meta` with each expert's parameters an
     train_expert    -- one expert and its demonstration
     ExpertSet       -- the five demonstrations of a setting
     save_experts, load_experts, ensure_experts  -- the cache in data/
+    write_experts, read_experts  -- any such file (the regime map's spread experts too)
 """
 
 from __future__ import annotations
@@ -129,27 +130,40 @@ def expert_file(setting, data_dir=DATA_DIR):
     return Path(data_dir) / f"experts_{setting}.npz"
 
 
-def save_experts(expert_set, data_dir=DATA_DIR):
-    """Write an ExpertSet as .npz (arrays `states_0..4` and a JSON string `meta`), atomically."""
+def write_experts(expert_set, path, **meta):
+    """Write an ExpertSet to `path` as .npz (arrays `states_0..4` and a JSON string `meta`,
+    which also holds `meta`'s keywords), atomically."""
     arrays = {f"states_{i}": s for i, s in enumerate(expert_set.states)}
-    arrays["meta"] = np.array(json.dumps({"setting": expert_set.setting,
+    arrays["meta"] = np.array(json.dumps({"setting": expert_set.setting, **meta,
                                           "experts": list(expert_set.meta)}))
-    sweep.atomic_write(expert_file(expert_set.setting, data_dir), lambda f: np.savez(f, **arrays))
+    sweep.atomic_write(path, lambda f: np.savez(f, **arrays))
+
+
+def save_experts(expert_set, data_dir=DATA_DIR):
+    """Write an ExpertSet to its cache file in `data_dir` (write_experts)."""
+    write_experts(expert_set, expert_file(expert_set.setting, data_dir))
 
 
 def load_experts(setting, data_dir=DATA_DIR):
-    """Read and check the cached demonstrations of one setting.
+    """Read and check the cached demonstrations of one setting (read_experts), those of
+    Table 1; the remedy named for a bad file is ``--regenerate-experts``."""
+    sweep.check_choice("setting", setting, SETTINGS)
+    return read_experts(expert_file(setting, data_dir), setting, expert_params(setting),
+                        f"retrain it with: python reproduce.py --regenerate-experts "
+                        f"--experts-only --settings {setting}")
 
-    Raises FileNotFoundError when the file is absent; ValueError naming the file and the
-    remedy (``--regenerate-experts``) when it is damaged, or when its keys, shapes, values
-    or parameters are not those of Table 1.
+
+def read_experts(path, setting, params, remedy):
+    """The ExpertSet of `setting` written to `path` by write_experts, checked against the
+    experts' constructor `params` (one dict each).
+
+    Raises FileNotFoundError when the file is absent; ValueError naming the file and
+    `remedy` when it is damaged, or when its keys, shapes, values or parameters are not
+    those expected.
     """
     env_name, _ = SETTINGS[sweep.check_choice("setting", setting, SETTINGS)]
-    path = expert_file(setting, data_dir)
-    params = list(expert_params(setting))
+    params = [dict(p) for p in params]
     obs_dim = envs.make(env_name).obs_dim
-    remedy = (f"retrain it with: python reproduce.py --regenerate-experts --experts-only "
-              f"--settings {setting}")
     try:
         with np.load(path, allow_pickle=False) as f:
             files = set(f.files)

@@ -24,7 +24,6 @@ experiment.regime` prints every candidate cell's separation, which needs no run.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import numbers
 import time
@@ -108,40 +107,17 @@ def spread_file(setting, s, data_dir=experts.DATA_DIR):
 
 
 def load_spread_experts(setting, s, data_dir=experts.DATA_DIR):
-    """Read and check the cached spread-`s` experts of `setting` (the format of
-    experts.save_experts). FileNotFoundError when absent; ValueError naming the file
-    when it is damaged or holds other parameters."""
-    path = spread_file(setting, s, data_dir)
-    params = [dict(p) for p in spread_params(setting, s)]
-    obs_dim = envs.make(experts.SETTINGS[setting][0]).obs_dim
-    remedy = "delete it and run `python reproduce.py --regime` to retrain it"
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            meta = json.loads(str(f["meta"]))
-            states = tuple(np.array(f[f"states_{i}"]) for i in range(len(params)))
-    except FileNotFoundError:
-        raise
-    except Exception as err:  # truncated, not a zip, bad JSON, missing keys
-        raise ValueError(f"demonstration file {path} is damaged ({type(err).__name__}: "
-                         f"{err}); {remedy}") from None
-    got = [m.get("params") for m in meta.get("experts", [])]
-    if meta.get("setting") != setting or got != params or any(
-            x.ndim != 2 or x.shape[1] != obs_dim or len(x) < 1 or x.dtype != np.float64
-            or not np.all(np.isfinite(x)) for x in states):
-        raise ValueError(f"demonstration file {path} must hold finite float64 (T, {obs_dim}) "
-                         f"states of {setting!r} experts with parameters {params}, got "
-                         f"{meta.get('setting')!r} with {got}, shapes "
-                         f"{[x.shape for x in states]}; {remedy}")
-    return experts.ExpertSet(setting, states, tuple(meta["experts"]))
+    """Read and check the cached spread-`s` experts of `setting` (experts.read_experts):
+    FileNotFoundError when absent; ValueError naming the file when it is damaged or holds
+    other parameters."""
+    return experts.read_experts(spread_file(setting, s, data_dir), setting,
+                                spread_params(setting, s),
+                                "delete it and run `python reproduce.py --regime` to retrain it")
 
 
 def save_spread_experts(expert_set, s, data_dir=experts.DATA_DIR):
-    """Write the spread-`s` ExpertSet to `spread_file`, atomically."""
-    arrays = {f"states_{i}": x for i, x in enumerate(expert_set.states)}
-    arrays["meta"] = np.array(json.dumps({"setting": expert_set.setting, "spread": s,
-                                          "experts": list(expert_set.meta)}))
-    sweep.atomic_write(spread_file(expert_set.setting, s, data_dir),
-                       lambda f: np.savez(f, **arrays))
+    """Write the spread-`s` ExpertSet to `spread_file`, atomically (experts.write_experts)."""
+    experts.write_experts(expert_set, spread_file(expert_set.setting, s, data_dir), spread=s)
 
 
 def ensure_spread_experts(settings=KNOB_SETTINGS, spreads=SPREADS, executor=None,
