@@ -4,7 +4,8 @@ and two helpers the notebook's figures use (`break_at_wraps`, `parameter_label`)
 Each plot function takes the JSON-ready dict that figure3.py or studies.py saved and
 returns a matplotlib Figure; given a folder, it also writes the PNG there atomically. So a
 figure is redrawn from `figures/*.json` without rerunning anything: `load_saved` reads one,
-`redraw` redraws every PNG of a folder from its JSON.
+`redraw` redraws a folder's PNGs of these three from their JSON (regime.png is
+regime.plot_regime's, from regime.json).
 """
 
 from __future__ import annotations
@@ -201,8 +202,9 @@ def plot_targets(study, figures_dir=None):
 
 
 def redraw(folder):
-    """Redraw every PNG of `folder` (e.g. figures/) from the JSON saved there: figure3*.png
-    from summary.json, sensitivity.png, targets.png; a JSON that is absent is skipped.
+    """Redraw the PNGs of this module in `folder` (e.g. figures/) from the JSON saved there:
+    figure3*.png from summary.json, sensitivity.png, targets.png (regime.png: regime.py's
+    plot_regime); a JSON that is absent is skipped.
     Returns the names of the JSON files drawn."""
     plots = {"summary.json": (plot_figure3, "python reproduce.py"),
              "sensitivity.json": (plot_sensitivity, "python reproduce.py --sensitivity"),
