@@ -20,12 +20,9 @@ References (numbered as in the README)
     [11] H. van Hasselt, A. Guez, D. Silver. Deep RL with double Q-learning. AAAI 2016.
 """
 import dataclasses
-import json
 import inspect
 import math
 import numbers
-import os
-import pathlib
 
 import numpy as np
 
@@ -99,9 +96,18 @@ class DQNConfig:
 
     @classmethod
     def from_dict(cls, fields):
-        """The config whose ``dataclasses.asdict`` is ``fields`` (e.g. read back from JSON,
-        where the tuple ``hidden`` became a list)."""
-        return cls(**{**fields, "hidden": tuple(fields["hidden"])})
+        """The config whose ``dataclasses.asdict`` is the dict ``fields`` (e.g. read back from
+        JSON, where the tuple ``hidden`` became a list): every field, no other key, as defaults
+        filled in would hide a stale record (``DQNConfig(**changes)`` fills them)."""
+        if not isinstance(fields, dict):
+            raise TypeError(f"fields must be a dict of DQNConfig's fields, got {fields!r}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        if fields.keys() != names:
+            raise ValueError(f"fields must hold every DQNConfig field and no other key, got "
+                             f"{sorted(names - fields.keys())} missing, "
+                             f"{list(fields.keys() - names)} unknown")
+        hidden = fields["hidden"]
+        return cls(**{**fields, "hidden": tuple(hidden) if isinstance(hidden, list) else hidden})
 
 
 class MLP:
@@ -122,10 +128,7 @@ class MLP:
         n = sum(i * o + o for i, o in shapes)
         self.params = np.empty(n, dtype)                         # [W_1, b_1, W_2, b_2, ...]
         self.grad = np.zeros(n, dtype)                           # the same layout
-        self.W = []
-        self.b = []
-        self.dW = []
-        self.db = []
+        self.W, self.b, self.dW, self.db = [], [], [], []   # per layer, views as above
         k = 0
         for i, o in shapes:
             self.W.append(self.params[k:k + i * o].reshape(i, o))
@@ -176,29 +179,23 @@ class Adam:
 
     def __init__(self, params, lr=1e-3, beta1=0.9, beta2=0.999, eps=1e-8, flush_every=0,
                  flush_threshold=1e-30):
-        self.params = params
-        self.lr = lr
-        self.beta1 = beta1
-        self.beta2 = beta2
-        self.eps = eps
-        self.flush_every = flush_every
-        self.flush_threshold = flush_threshold
-        self.m = np.zeros_like(params)                    # m_0 = 0
-        self.v = np.zeros_like(params)                    # v_0 = 0
+        self.params, self.lr, self.beta1, self.beta2, self.eps = params, lr, beta1, beta2, eps
+        self.flush_every, self.flush_threshold = flush_every, flush_threshold
+        self.m, self.v = np.zeros_like(params), np.zeros_like(params)   # m_0 = v_0 = 0
         self.t = 0
         self._tmp = np.empty_like(params)                 # scratch: g terms, then the step
 
     def step(self, grad):
         """One update of ``params`` from the gradient ``grad`` (same shape)."""
         self.t += 1
-        tmp = self._tmp                                   # in place: no temporaries per step
+        tmp = self._tmp                                   # SPEED (in place): no temporaries
         self.m *= self.beta1
         self.m += np.multiply(grad, 1.0 - self.beta1, out=tmp)     # m_t = β1 m_{t−1} + (1 − β1) g
         self.v *= self.beta2
         np.multiply(grad, grad, out=tmp)
         tmp *= 1.0 - self.beta2
         self.v += tmp                                               # v_t = β2 v_{t−1} + (1 − β2) g²
-        # the bias corrections act on scalars: lr m̂_t / (√v̂_t + ε)
+        # SPEED (bias corrections on scalars, not arrays): lr m̂_t / (√v̂_t + ε)
         #   = (lr / (1 − β1ᵗ)) m_t / (√v_t / √(1 − β2ᵗ) + ε)
         np.sqrt(self.v, out=tmp)
         tmp *= 1.0 / math.sqrt(1.0 - self.beta2 ** self.t)
@@ -224,17 +221,16 @@ class ReplayBuffer:
     """
 
     def __init__(self, capacity, obs_dim, rng, dtype=np.float64):
-        self.capacity = capacity
+        self.capacity = _check_int("capacity", capacity, 1)
+        obs_dim = _check_int("obs_dim", obs_dim, 1)
         self.rng = rng
-        self.size = 0                                     # filled slots
-        self.pos = 0                                      # slot written next
+        self.size, self.pos = 0, 0                        # filled slots, slot written next
         self.obs = np.zeros((capacity, obs_dim), dtype)
         self.action = np.zeros(capacity, dtype=np.int64)
         self.reward = np.zeros(capacity, dtype)
         self.next_obs = np.zeros((capacity, obs_dim), dtype)
         self.terminated = np.zeros(capacity, dtype=bool)
-        self._uniforms = np.empty(0)                      # U[0, 1) draws not yet used
-        self._next = 0
+        self._uniforms, self._next = np.empty(0), 0       # U[0, 1) draws, the first unused
 
     def add(self, obs, action, reward, next_obs, terminated):
         """Store n transitions in time order (arrays of leading dimension n)."""
@@ -273,7 +269,7 @@ def epsilon_at(episode, config):
     >>> [round(epsilon_at(e, cfg), 3) for e in (0, 5, 9, 10, 50)]
     [1.0, 0.6, 0.28, 0.2, 0.2]
     """
-    if episode >= config.eps_decay_episodes:
+    if _check_int("episode", episode, 0) >= config.eps_decay_episodes:
         return config.eps_end
     frac = episode / config.eps_decay_episodes
     return config.eps_start + (config.eps_end - config.eps_start) * frac
@@ -316,7 +312,7 @@ class DQNAgent:
         if x.shape != (self.obs_dim,):
             _check_obs("obs", obs, self.obs_dim)
         q = self.online.forward(x[None])[0]                            # (A,)
-        if not math.isfinite(q.sum()):                   # a non-finite obs, or diverged weights
+        if not math.isfinite(q.sum()):                   # SPEED (one check): bad obs or weights
             _check_obs("obs", obs, self.obs_dim)
             raise FloatingPointError(f"Q-values are not finite: the weights have diverged "
                                      f"(a smaller lr={self.config.lr!r} or reward_scale="
@@ -352,14 +348,11 @@ class DQNAgent:
         δ = Q(s, a) − y, and ρ is the Huber loss [10] of threshold κ = huber_delta, or δ²/2.
         y is a constant: no gradient flows through Q⁻ or Q(s', ·)."""
         cfg = self.config
-        B = len(batch["action"])
+        B, s2 = len(batch["action"]), batch["next_obs"]              # batch size, s' (B, d)
         rows = np.arange(B)
-        s2 = batch["next_obs"]
         q_next = self.target.forward(s2)                              # Q⁻(s', ·)   (B, A)
-        if cfg.double_dqn:
-            a_star = self.online.forward(s2).argmax(axis=1)           # online net picks a*
-        else:
-            a_star = q_next.argmax(axis=1)                            # max_a Q⁻(s', a)
+        chooser = self.online.forward(s2) if cfg.double_dqn else q_next   # a* by Q [11] or Q⁻
+        a_star = chooser.argmax(axis=1)                               # a* (B,)
         # no bootstrap on termination (1 − terminated = 0); a truncation (time limit) was
         # stored with terminated = False, so it bootstraps
         y = cfg.gamma * q_next[rows, a_star]
@@ -369,41 +362,11 @@ class DQNAgent:
         delta = q[rows, batch["action"]] - y                          # δ (B,)
         # ρ(δ) = c (δ − c/2) with c = ρ'(δ): Huber c = clip(δ, −κ, κ) gives δ²/2 for |δ| ≤ κ
         # and κ|δ| − κ²/2 beyond; mse c = δ gives δ²/2
-        c = delta
-        if cfg.loss == "huber":                                       # clip(δ, −κ, κ)
-            c = np.clip(delta, -cfg.huber_delta, cfg.huber_delta)
+        c = np.clip(delta, -cfg.huber_delta, cfg.huber_delta) if cfg.loss == "huber" else delta
         loss = c @ (delta - 0.5 * c) / B                              # (1/B) Σ_i ρ(δ_i)
         dq = np.zeros_like(q)
         dq[rows, batch["action"]] = c / B                             # dL/dQ(s, ·): a only
         return float(loss), self.online.backward(dq)
-
-    def save(self, path):
-        """Write the weights and the config to an .npz archive (no pickle); return its path.
-        ``path`` (str or os.PathLike) gets the suffix ".npz" unless it has it, as ``numpy.savez``
-        does; `load` applies the same rule, so ``save("x")`` and ``load("x")`` mean x.npz."""
-        path = _npz_path(path)
-        np.savez(path, online=self.online.params, target=self.target.params, obs_dim=self.obs_dim,
-                 n_actions=self.n_actions, action_start=self.action_start,
-                 config=json.dumps(dataclasses.asdict(self.config)))
-        return path
-
-    @classmethod
-    def load(cls, path):
-        """The agent written by ``save(path)`` (weights and config; empty replay, fresh Adam);
-        a file that is not such an agent gets a ValueError naming it."""
-        path = _npz_path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                config = DQNConfig.from_dict(json.loads(str(z["config"])))
-                start = int(z["action_start"]) if "action_start" in z else 0
-                agent = cls(int(z["obs_dim"]), int(z["n_actions"]), config, start)
-                agent.online.params[...], agent.target.params[...] = z["online"], z["target"]
-        except FileNotFoundError:
-            raise
-        except Exception as e:                           # damaged, truncated, or another .npz
-            raise ValueError(f"path {str(path)!r} is not an agent written by DQNAgent.save "
-                             f"({type(e).__name__}: {e})") from None
-        return agent
 
 
 def env_dims(env, name="env"):
@@ -426,15 +389,25 @@ def env_dims(env, name="env"):
     return int(shape[0]), int(space.n)
 
 
+def _env_spec(env, name, expected=None, of=None):
+    """(obs_dim, n_actions, action start) of ``env``, which must be ``expected`` (``of``'s)."""
+    spec = (*env_dims(env, name), int(getattr(getattr(env, "action_space", None), "start", 0)))
+    if expected is not None and spec != expected:
+        raise ValueError(f"{name} must have the (obs_dim, n_actions, action start) of {of}, "
+                         f"{expected}, got {spec}")
+    return spec
+
+
 def rollout(env, policy, seed, max_steps=None):
     """One episode of ``policy`` (obs -> action) from ``env.reset(seed=seed)``, to its end or
     ``max_steps`` steps (None: no cap). Returns (states, return): s_1..s_n (n, obs_dim), the
     observation after every step (what a ``reward_fn`` sees; a demonstration), and the return."""
+    if not callable(policy):
+        raise TypeError(f"policy must be callable (obs -> action), got {policy!r}")
     if max_steps is not None:
         _check_int("max_steps", max_steps, 1)
     obs, _ = env.reset(seed=seed)
-    total = 0.0
-    states = []
+    total, states = 0.0, []
     while max_steps is None or len(states) < max_steps:
         obs, r, terminated, truncated, _ = env.step(policy(obs))   # advance the observation
         total += float(r)
@@ -446,7 +419,11 @@ def rollout(env, policy, seed, max_steps=None):
 
 def evaluate(agent, env, episodes, seed):
     """Greedy (ε = 0) returns (episodes,) of ``agent`` on ``env``, each episode capped at
-    ``agent.config.max_steps``; the reset seeds are drawn from ``seed``."""
+    ``agent.config.max_steps``; the reset seeds are drawn from ``seed``. ``env`` must have the
+    agent's (obs_dim, n_actions, action start)."""
+    if not isinstance(agent, DQNAgent):
+        raise TypeError(f"agent must be a DQNAgent, got {type(agent).__name__}")
+    _env_spec(env, "env", (agent.obs_dim, agent.n_actions, agent.action_start), "agent")
     episodes = _check_int("episodes", episodes, 1)
     rng = np.random.default_rng(_check_int("seed", seed, 0))
     return np.array([rollout(env, agent.greedy_action, int(rng.integers(2**31 - 1)),
@@ -481,28 +458,21 @@ def train(env, config=None, episodes=300, reward_fn=None, eval_env=None):
     episodes = _check_int("episodes", episodes, 1)
     _check_reward_fn(reward_fn)
     eval_env = env if eval_env is None else eval_env
-    dims = [(*env_dims(e, name), int(getattr(getattr(e, "action_space", None), "start", 0)))   # + Discrete's start
-            for e, name in ((env, "env"), (eval_env, "eval_env"))]
-    if dims[1] != dims[0]:
-        raise ValueError(f"eval_env must have the (obs_dim, n_actions, action start) of env, "
-                         f"{dims[0]}, got {dims[1]}")
-    obs_dim = dims[0][0]
-    agent = DQNAgent(obs_dim, dims[0][1], config, action_start=dims[0][2])
+    obs_dim, n_actions, start = _env_spec(env, "env")
+    _env_spec(eval_env, "eval_env", (obs_dim, n_actions, start), "env")
+    agent = DQNAgent(obs_dim, n_actions, config, action_start=start)
     rngs = agent.rngs
     T = config.max_steps
     # the same start states and reward draws at every evaluation: checkpoints compete alike
     eval_seeds = [int(rngs["eval"].integers(2**31 - 1)) for _ in range(config.eval_episodes)]
     score_seed = int(rngs["eval_reward"].integers(2**31 - 1))
     states = np.empty((T + 1, obs_dim))                  # s_0..s_n of the current episode
-    actions = np.empty(T, int)
-    env_rewards = np.empty(T)
+    actions, env_rewards = np.empty(T, int), np.empty(T)   # a_0..a_{n−1}, r_1..r_n
     hist = {k: np.full(episodes, np.nan) for k in ("return", "imitation_return", "loss")}
     hist["length"] = np.zeros(episodes, dtype=np.int64)
     hist["epsilon"] = np.array([epsilon_at(ep, config) for ep in range(episodes)])
     evals = []                                           # (episode, mean return, score)
-    best_score = -math.inf
-    best_params = None
-    best_episode = episodes
+    best_score, best_params, best_episode = -math.inf, None, episodes
     steps = 0
     for ep in range(episodes):
         obs, _ = env.reset(seed=int(rngs["env_reset"].integers(2**31 - 1)))
@@ -593,14 +563,12 @@ def _check_int(name, value, minimum):
     return int(value)
 
 
-_INTERVALS = {"(0, inf)": lambda v: v > 0, "[0, 1]": lambda v: 0 <= v <= 1,
-              "[0, 1)": lambda v: 0 <= v < 1, "(0, 1]": lambda v: 0 < v <= 1}
-
-
 def _check_real(name, value, interval):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number in {interval}, got {value!r}")
-    if not (math.isfinite(value) and _INTERVALS[interval](value)):
+    inside = {"(0, inf)": 0 < value, "[0, 1]": 0 <= value <= 1, "[0, 1)": 0 <= value < 1,
+              "(0, 1]": 0 < value <= 1}[interval]
+    if not (math.isfinite(value) and inside):
         raise ValueError(f"{name} must be a real number in {interval}, got {value!r}")
     return float(value)
 
@@ -630,10 +598,3 @@ def _check_rewards(rewards, n):
     if r.shape != (n,) or not np.isfinite(r).all():
         raise ValueError(f"reward_fn must return {n} finite rewards (shape ({n},)), got {r!r}")
     return r.astype(float)
-
-
-def _npz_path(path):                                     # numpy.savez's suffix rule
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"path must be a str or os.PathLike, got {path!r}")
-    path = os.fspath(path)
-    return pathlib.Path(path if path.endswith(".npz") else path + ".npz")

@@ -1,4 +1,4 @@
-"""Tests of dqn_numpy.py: gradients, Adam, replay, Bellman targets, train, save/load, learning."""
+"""Tests of dqn_numpy.py: gradients, Adam, replay, Bellman targets, train, learning."""
 import dataclasses
 import json
 import math
@@ -381,41 +381,6 @@ def test_history_has_the_contract_keys_and_lengths():
     assert hist["return"].shape == (300,) and agent.config == dq.DQNConfig()
 
 
-def test_save_then_load_gives_the_same_agent_under_the_npz_suffix_rule_without_pickle(tmp_path):
-    agent = _filled_agent(dq.DQNConfig(seed=5, hidden=(16, 8), target_update_every=7))
-    for _ in range(20):
-        agent.update()
-    assert agent.save(str(tmp_path / "x")) == tmp_path / "x.npz"       # as numpy.savez
-    assert agent.save(tmp_path / "y.npz") == tmp_path / "y.npz"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.npz", "y.npz"]
-    obs = np.random.default_rng(0).normal(size=(200, 4)) * 2
-    a1 = [agent.greedy_action(o) for o in obs]
-    assert len(set(a1)) > 1 and not np.array_equal(agent.target.params, agent.online.params)
-    for path in (str(tmp_path / "x"), tmp_path / "x.npz", tmp_path / "y"):
-        loaded = dq.DQNAgent.load(path)
-        assert a1 == [loaded.greedy_action(o) for o in obs]
-        assert np.array_equal(agent.online.params, loaded.online.params)
-        assert np.array_equal(agent.target.params, loaded.target.params)
-        assert loaded.config == agent.config and loaded.buffer.size == 0
-    with np.load(tmp_path / "x.npz") as z:             # no pickle: an object array is refused
-        arrays = {**z, "obs_dim": np.array([2], dtype=object)}
-    np.savez(tmp_path / "x.npz", **arrays)
-    with pytest.raises(ValueError, match="allow_pickle"):
-        dq.DQNAgent.load(tmp_path / "x.npz")
-
-
-def test_load_names_a_damaged_or_foreign_file_and_keeps_the_action_start(tmp_path):
-    path = dq.DQNAgent(2, 3, action_start=-1).save(tmp_path / "a")
-    assert dq.DQNAgent.load(path).action_start == -1
-    path.write_bytes(path.read_bytes()[:100])                          # truncated
-    np.savez(tmp_path / "other.npz", weights=np.zeros(3))              # not an agent
-    for bad in (path, tmp_path / "other.npz"):
-        with pytest.raises(ValueError, match=re.escape(repr(str(bad)))):
-            dq.DQNAgent.load(bad)
-    with pytest.raises(FileNotFoundError):
-        dq.DQNAgent.load(tmp_path / "missing")
-
-
 class _StartEnv(_CounterEnv):
     """_CounterEnv whose actions are Discrete(3, start=-1): -1, 0, 1, and nothing else."""
     action_space = envs.Discrete(3, start=-1)
@@ -426,7 +391,7 @@ class _StartEnv(_CounterEnv):
         return super().step(action)
 
 
-def test_train_drives_a_discrete_start_and_replay_holds_the_q_index(tmp_path):
+def test_train_and_evaluate_drive_a_discrete_start_and_replay_holds_the_q_index():
     env = _StartEnv(length=20)
     env.given = []
     cfg = dq.DQNConfig(seed=0, learning_starts=10, batch_size=4, eval_every=1, eval_episodes=1)
@@ -434,13 +399,13 @@ def test_train_drives_a_discrete_start_and_replay_holds_the_q_index(tmp_path):
     assert set(env.given) == {-1, 0, 1} and agent.action_start == -1
     assert set(agent.buffer.stored()["action"].tolist()) == {0, 1, 2}       # Q's indices
     assert agent.greedy_action(np.zeros(2)) == agent.q_values(np.zeros(2)).argmax() - 1
-    path = agent.save(tmp_path / "a")
-    with np.load(path) as z:                                                 # a file from before
-        np.savez(path, **{k: z[k] for k in z if k != "action_start"})        # action_start
-    assert dq.DQNAgent.load(path).action_start == 0
-    plain = _CounterEnv()
-    with pytest.raises(ValueError, match=r"eval_env.*\(2, 3, -1\).*\(2, 3, 0\)"):
+    env.given = []
+    assert dq.evaluate(agent, env, 2, 0).shape == (2,) and set(env.given) <= {-1, 0, 1}
+    plain = _CounterEnv()                              # the same sizes, actions from 0
+    with pytest.raises(ValueError, match=r"^eval_env\b.*\(2, 3, -1\).*\(2, 3, 0\)"):
         dq.train(env, cfg, episodes=1, eval_env=plain)
+    with pytest.raises(ValueError, match=r"^env\b.*\(2, 3, -1\).*\(2, 3, 0\)"):
+        dq.evaluate(agent, plain, 1, 0)
 
 
 def test_a_non_finite_td_loss_stops_training_naming_the_reward_scale_and_lr():
@@ -450,7 +415,7 @@ def test_a_non_finite_td_loss_stops_training_naming_the_reward_scale_and_lr():
                      reward_fn=lambda s, rng: np.full(len(s), 1e308))
 
 
-def test_accepted_configs_hold_python_numbers_and_survive_asdict_json_and_save(tmp_path):
+def test_accepted_configs_hold_python_numbers_and_survive_asdict_and_json():
     cfg = dq.DQNConfig(seed=np.int64(3), lr=np.float32(0.5), hidden=(np.int32(8), 4),
                        gamma=np.float64(0.9), double_dqn=False, loss="mse")
     assert cfg == dq.DQNConfig(seed=3, lr=float(np.float32(0.5)), hidden=(8, 4), gamma=0.9,
@@ -461,7 +426,6 @@ def test_accepted_configs_hold_python_numbers_and_survive_asdict_json_and_save(t
     assert dq.DQNConfig.from_dict(fields) == cfg == dq.DQNConfig.from_dict(dataclasses.asdict(cfg))
     agent = dq.DQNAgent(np.int64(2), np.int16(3), cfg)
     assert type(agent.obs_dim) is int and type(agent.n_actions) is int
-    assert dq.DQNAgent.load(agent.save(tmp_path / "a.npz")).config == cfg
     edges = dict(gamma=0.0, eps_start=0.0, eps_end=0.0, adam_beta1=0.0, adam_beta2=0.0,
                  hidden=(1,), seed=0, eval_every=0, learning_starts=0, eps_decay_episodes=0)
     assert dataclasses.asdict(dq.DQNConfig(**edges)).items() >= edges.items()
@@ -545,12 +509,23 @@ _BAD_CALLS = [
     (lambda: dq.DQNAgent(4, 2, action_start=0.5), TypeError, "action_start", "0.5"),
     (lambda: dq.DQNAgent(4, 2).greedy_action(np.zeros(3)), ValueError, "obs", "([0., 0., 0.])"),
     (lambda: dq.DQNAgent(4, 2).greedy_action([0.0, np.nan, 0.0, 0.0]), ValueError, "obs", "nan"),
-    (lambda: dq.DQNAgent(4, 2).save(3), TypeError, "path", "3"),
-    (lambda: dq.DQNAgent.load(None), TypeError, "path", "None"),
     (lambda: dq.ReplayBuffer(3, 1, None).sample(2), ValueError, "ReplayBuffer", "size=0"),
+    (lambda: dq.ReplayBuffer(0, 4, np.random.default_rng(0)), ValueError, "capacity", "0"),
+    (lambda: dq.ReplayBuffer(3, 0, np.random.default_rng(0)), ValueError, "obs_dim", "0"),
+    (lambda: dq.ReplayBuffer(2.5, 4, np.random.default_rng(0)), TypeError, "capacity", "2.5"),
+    (lambda: dq.epsilon_at(-1, dq.DQNConfig()), ValueError, "episode", "-1"),
+    (lambda: dq.epsilon_at(1.5, dq.DQNConfig()), TypeError, "episode", "1.5"),
+    (lambda: dq.DQNConfig.from_dict({"lr": 1e-3}), ValueError, "fields", "'hidden'"),
+    (lambda: dq.DQNConfig.from_dict({**dataclasses.asdict(dq.DQNConfig()), "lr2": 1}), ValueError,
+     "fields", "'lr2'"),
+    (lambda: dq.DQNConfig.from_dict([("lr", 1e-3)]), TypeError, "fields", "[('lr', 0.001)]"),
     (lambda: dq.rollout(_CounterEnv(), int, 0, max_steps=0), ValueError, "max_steps", "0"),
+    (lambda: dq.rollout(_CounterEnv(), "not callable", 0), TypeError, "policy", "'not callable'"),
     (lambda: dq.evaluate(dq.DQNAgent(2, 3), _CounterEnv(), 0, 0), ValueError, "episodes", "0"),
     (lambda: dq.evaluate(dq.DQNAgent(2, 3), _CounterEnv(), 1, -1), ValueError, "seed", "-1"),
+    (lambda: dq.evaluate(dq.DQNAgent(4, 3), envs.CartPole(), 3, 0), ValueError, "env", "(4, 2, 0)"),
+    (lambda: dq.evaluate(dq.DQNAgent(3, 2), envs.CartPole(), 3, 0), ValueError, "env", "(4, 2, 0)"),
+    (lambda: dq.evaluate(lambda obs: 0, envs.CartPole(), 3, 0), TypeError, "agent", "function"),
     (lambda: dq.env_dims(object()), TypeError, "env", "<object object"),
     (lambda: dq.env_dims(_gym_like((8, 8), envs.Discrete(5))), TypeError, "env", "(8, 8)"),
     (lambda: dq.env_dims(_gym_like((6,))), TypeError, "env", "None"),
