@@ -1,19 +1,26 @@
 """Tests of smmotil.py's public functions: every identity of the paper, checked by a number.
 
-Each test's name starts with the equation or section it checks (``test_eq5_...``: Eq. (5)); input-check
-rows carry it in their id. Needs numpy and pytest; the POT and SciPy oracles skip when absent. Grading a
-copy: ``SMMOTIL_UNDER_TEST=/path/to/student/smmotil.py python -m pytest test_smmotil.py``.
+Graded tests are named for the equation or section whose values, identities and oracles they check
+(``test_eq5_...``: Eq. (5), ``test_sec3_3_...``: Sec. 3.3; a test named for two counts in both). This
+file's own input rules (bounds, tolerances, messages, argument names) are tested as ``test_rule_...``.
+Needs numpy and pytest; the POT and SciPy oracles skip, with their reason, when absent.
+
+Grading a copy (any file name), from the folder of this file or any other:
+    python test_smmotil.py [--rules] [--timeout S] path/to/student_smmotil.py [pytest options]
+runs the graded tests (``--rules`` adds the rules), each stopped after S seconds (default 10; POSIX
+only: SIGALRM), and ends with a table by equation, each failure with its reason, above pytest's tally.
+``python -m pytest test_smmotil.py`` runs every test on the local smmotil.py (``SMMOTIL_UNDER_TEST=path``
+on another file), without the table or the bound.
 """
 
-import ast
+import argparse
 import importlib.util
 import itertools
 import os
-import pathlib
 import re
-import shutil
-import subprocess
+import signal
 import sys
+import traceback
 import warnings
 
 import numpy as np
@@ -21,21 +28,39 @@ import pytest
 
 
 def _load():
-    """The module under test: the file SMMOTIL_UNDER_TEST names, or the local smmotil.py."""
+    """The module under test (the file SMMOTIL_UNDER_TEST names, or the local smmotil.py) and None,
+    or None and one line saying why it did not import: the file, the line and the error."""
     path = os.environ.get("SMMOTIL_UNDER_TEST")
-    if not path:
-        import smmotil
-        return smmotil
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"SMMOTIL_UNDER_TEST={path!r} is not a file")
-    spec = importlib.util.spec_from_file_location("smmotil", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["smmotil"] = module
-    spec.loader.exec_module(module)
-    return module
+    try:
+        if not path:
+            import smmotil
+            return smmotil, None
+        spec = importlib.util.spec_from_file_location("smmotil", path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["smmotil"] = module
+        spec.loader.exec_module(module)
+        return module, None
+    except Exception as err:  # a syntax error, or any error at import: every test fails with it
+        sys.modules.pop("smmotil", None)
+        if isinstance(err, SyntaxError):
+            return None, f"{err.filename}, line {err.lineno}: SyntaxError: {err.msg}"
+        frames = [f for f in traceback.extract_tb(err.__traceback__) if path and f.filename == path]
+        where = f"{frames[-1].filename}, line {frames[-1].lineno}" if frames else path or "smmotil.py"
+        return None, f"{where}: {type(err).__name__}: {err}"
 
 
-sm = _load()  # every test calls sm.<function>: a missing one fails there, naming it
+class _NotLoaded:
+    """Stands for a file that did not import: each function a test asks of it fails, with the reason."""
+
+    def __init__(self, why):
+        self.why = why
+
+    def __getattr__(self, name):
+        raise ImportError(f"no {name}: the file under test did not import ({self.why})")
+
+
+sm, LOAD_ERROR = _load()  # every test calls sm.<function>: a missing one fails there, naming it
+sm = _NotLoaded(LOAD_ERROR) if sm is None else sm
 _rng = np.random.default_rng
 
 
@@ -91,6 +116,13 @@ def _demos(seed=50, lengths=(40, 35, 40)):
 
 
 # ---- Eq. (1): directions uniform on the sphere, the Monte Carlo SW2² ---------------------
+def test_eq1_in_one_dimension_every_direction_is_plus_or_minus_one_each_about_half_the_time():
+    theta = sm.sample_directions(400, 1, _rng(68))
+    assert theta.shape == (400, 1) and np.array_equal(np.abs(theta), np.ones((400, 1)))
+    assert 140 <= np.count_nonzero(theta > 0) <= 260  # Binomial(400, 1/2): 6 standard deviations
+    assert np.abs(sm.sample_directions(1, 1, _rng(0))).tolist() == [[1.0]]  # the smallest sizes
+
+
 @pytest.mark.parametrize("d", [3, 4])
 def test_eq1_sample_directions_have_the_law_of_the_uniform_sphere(d):
     N = 20000
@@ -103,49 +135,6 @@ def test_eq1_sample_directions_have_the_law_of_the_uniform_sphere(d):
     # Archimedes: on S^2 each coordinate is uniform on [-1, 1]; Kolmogorov-Smirnov P(√N D > 1.95) ~ 0.001
     for u in (np.sort(theta, axis=0).T + 1) / 2 if d == 3 else []:  # F(x) = (x + 1) / 2 at the sorted draws
         assert np.sqrt(N) * max(np.max(np.arange(1, N + 1) / N - u), np.max(u - np.arange(N) / N)) <= 1.95
-
-
-def test_eq1_rng_takes_what_default_rng_takes_and_a_seed_gives_the_same_numbers():
-    ref = sm.sample_directions(5, 4, np.random.default_rng(3))
-    for rng in (3, np.int64(3), np.random.SeedSequence(3), np.random.PCG64(3), np.random.default_rng(3)):
-        assert np.array_equal(sm.sample_directions(5, 4, rng), ref)
-    assert sm.sample_directions(5, 4, None).shape == (5, 4)
-    assert abs(sm.sample_directions(1, 1, 0)[0, 0]) == 1.0  # the smallest sizes, K = d = 1
-
-
-@pytest.mark.parametrize("name, call", [  # the functions that take states, and the argument they name
-    ("agent", lambda s: sm.sliced_w2_squared(s, np.zeros((2, 4)), np.eye(4))),
-    ("expert", lambda s: sm.sliced_w2_costs(np.zeros((2, 4)), s, np.eye(4))),
-    ("experts[0]", lambda s: sm.barycenter_w2_costs(np.zeros((2, 4)), [s], np.eye(4))),
-    ("measures[1]", lambda s: sm.sliced_mw2_squared([np.zeros((2, 4)), s], np.eye(4))),
-    ("demonstrations[0]", lambda s: sm.Standardizer.fit([s]).std),
-])
-def test_eq1_magnitude_bound_max_abs_is_inclusive_and_scaled_by_sqrt_d_for_states_only(name, call):
-    assert sm.MAX_ABS == 1e150
-    states = np.zeros((2, 4))
-    states[1, 2] = -0.5 * sm.MAX_ABS  # max |entry| · √4 = MAX_ABS: accepted, and the squares stay finite
-    assert np.all(np.isfinite(call(states)))
-    named = rf"(?<![\w\[]){re.escape(name)}(?![\w\]])"  # and the bound on max |entry| * sqrt(d), and the value
-    with pytest.raises(ValueError, match=rf"^(?=.*{named})(?=.*sqrt\(d\)(?!\w))(?=.*1\.2e\+150)"):
-        call(states * 1.2)  # 0.6 · MAX_ABS · √4 = 1.2e150 > MAX_ABS: refused
-    assert sm.w2_1d_costs(np.full(4, -sm.MAX_ABS), np.zeros(4)).sum() == pytest.approx(sm.MAX_ABS ** 2)
-    with pytest.raises(ValueError, match=r"^(?!.*sqrt)(?=.*\bx\b)(?=.*1\.2e\+150)"):  # not states: no √d
-        sm.w2_1d_costs(np.full(4, -1.2 * sm.MAX_ABS), np.zeros(4))
-
-
-def test_eq1_eq3_unit_norm_and_simplex_tolerances_follow_the_input_dtype():
-    off = _theta(_rng(0), 4, 3) * (1 + 1e-6)  # |norm - 1| = 1e-6: within float32 rounding, not float64
-    for ok in (off.astype(np.float32), np.eye(3, dtype=int)):  # integers: exact
-        assert sm.sliced_w2_squared(np.ones((5, 3)), np.zeros((4, 3)), ok) > 0
-    for bad in (off, (off * (1 + 1e-3)).astype(np.float32)):  # float64 off by 1e-6, float32 off by 1e-3
-        with pytest.raises(ValueError, match=r"\btheta\b"):
-            sm.sliced_w2_squared(np.zeros((5, 3)), np.zeros((4, 3)), bad)
-    points, thirds = [0.0, 1.0, 3.0], np.full(3, 1 / 3, dtype=np.float32)  # sum 1 + 3e-8: float32 rounding only
-    assert sm.barycentric_cost(points, thirds) == pytest.approx(14 / 9, rel=1e-6)
-    assert sm.barycentric_cost(points, [0, 1, 0]) == 0.0  # integers: exact
-    for bad in (thirds.astype(np.float64), thirds * np.float32(1 + 1e-3)):
-        with pytest.raises(ValueError, match=r"\bweights\b"):
-            sm.barycentric_cost(points, bad)
 
 
 @pytest.mark.parametrize("n, m", [(40, 40), (37, 61), (200, 1000), (23, 50)])
@@ -366,36 +355,6 @@ def test_eq4_eq6_long_trajectories_give_the_direction_mean_of_the_1d_costs(part)
         assert abs(sm.sliced_mw2_squared(mus, theta, lam) - per.sum(axis=1).mean()) <= 1e-12 * costs.sum()
 
 
-def test_eq4_eq6_sec3_a_stack_of_trajectories_is_accepted_as_their_list_everywhere():
-    agent, experts, theta = _smm_problem(49, (12, 12, 12), 9)
-    stack = np.stack(experts)  # (P, T, d)
-    assert np.array_equal(sm.sliced_mw2_costs(agent, stack, theta), sm.sliced_mw2_costs(agent, experts, theta))
-    assert np.array_equal(sm.barycenter_w2_costs(agent, stack, theta), sm.barycenter_w2_costs(agent, experts, theta))
-    assert sm.sliced_mw2_squared(stack, theta) == sm.sliced_mw2_squared(experts, theta)
-    assert np.array_equal(sm.concatenate_and_subsample(stack, 7, 1), sm.concatenate_and_subsample(experts, 7, 1))
-    assert np.array_equal(sm.Standardizer.fit(stack).std, sm.Standardizer.fit(experts).std)
-    assert np.array_equal(sm.imitation_reward_fn("scotil", stack, 2, scotil_atoms=20)(agent, 3),
-                          sm.imitation_reward_fn("scotil", experts, 2, scotil_atoms=20)(agent, 3))
-
-
-def test_eq3_eq4_eq5_eq6_float32_inputs_give_the_float64_results_of_the_same_values():
-    agent, experts, theta = _smm_problem(66, (20, 15), 12)
-    a32, e32, t32 = agent.astype(np.float32), [e.astype(np.float32) for e in experts], theta.astype(np.float32)
-    a64, e64 = a32.astype(np.float64), [e.astype(np.float64) for e in e32]
-    assert np.array_equal(sm.sliced_w2_costs(a32, e32[0], theta), sm.sliced_w2_costs(a64, e64[0], theta))
-    assert np.array_equal(sm.sliced_mw2_costs(a32, e32, theta), sm.sliced_mw2_costs(a64, e64, theta))
-    assert sm.sliced_mw2_squared([a32, *e32], theta) == sm.sliced_mw2_squared([a64, *e64], theta)
-    lam32 = np.array([0.2, 0.3, 0.5], dtype=np.float32)
-    assert np.array_equal(sm.mw2_1d_costs([a32[:, 0], e32[0][:, 0], e32[1][:, 0]], lam32),
-                          sm.mw2_1d_costs([a64[:, 0], e64[0][:, 0], e64[1][:, 0]], lam32.astype(np.float64)))
-    # float32 directions: unit vectors to float32 precision only, accepted, float32-close results
-    assert np.abs(np.linalg.norm(t32.astype(np.float64), axis=1) - 1).max() > 1e-9
-    ref = sm.sliced_mw2_costs(a64, e64, theta)
-    assert np.max(np.abs(sm.sliced_mw2_costs(a64, e64, t32) - ref)) <= 1e-5 * np.max(ref)
-    fn, states = sm.imitation_reward_fn("smmotil", [e.astype(np.float32) for e in _demos()], 0), _demos()[0]
-    assert np.array_equal(fn(states.astype(np.float32), 1), fn(states.astype(np.float32).astype(float), 1))
-
-
 # ---- Sec. 3.2: the barycenter identity and the agent-free term -------------------------------
 @pytest.mark.parametrize("lengths, n", [((30, 30, 30, 30), 30), ((30, 17, 44), 23)])
 def test_sec3_2_barycenter_costs_equal_pot_plan_to_quantile_averaged_barycenter(lengths, n):
@@ -440,19 +399,19 @@ def test_sec3_2_agent_free_term_is_weighted_sw2_of_experts_to_barycenter():
 # ---- Sec. 3.3: costs to rewards, standardisation, the reward function -------------------------
 @pytest.mark.parametrize("costs, n, kwargs, rewards", [
     ([0.0, 0.005, 0.05], 200, dict(alpha=2.0, beta=0.5), 2.0 * np.exp([0.0, -0.5, -5.0])),
-    ([0.0, 0.01], 100, {}, [1.0, np.exp(-1.0)]),  # REWARD_ALPHA = REWARD_BETA = 1
+    ([0.0, 0.01], 100, {}, None),  # the defaults: α = REWARD_ALPHA, β = REWARD_BETA
     ([0.0, 3.0], 10, dict(beta=0.0), [1.0, 1.0]),  # β = 0: the constant-reward control
     ([0.0, 0.005, 0.05], 200, dict(alpha=2.0, beta=0.5, transform="negative"), [0.0, -1.0, -10.0]),
     ([0.5], 1, dict(transform="negative"), [-0.5]),  # one atom
 ], ids=["exp", "exp-defaults", "exp-beta0", "negative", "negative-one-atom"])
 def test_sec3_3_cost_to_reward_is_alpha_exp_minus_beta_n_cost_or_minus_n_cost_by_hand(costs, n, kwargs, rewards):
-    assert sm.REWARD_ALPHA == sm.REWARD_BETA == 1.0  # the defaults, documented constants
+    if rewards is None:
+        rewards = sm.REWARD_ALPHA * np.exp(-sm.REWARD_BETA * n * np.array(costs))
     assert np.max(np.abs(sm.cost_to_reward(np.array(costs), n, **kwargs) - rewards)) <= 1e-15
 
 
 def test_sec3_3_standardizer_maps_s_to_s_minus_mean_over_std_fit_by_hand_on_the_pooled_experts():
     s = sm.Standardizer.fit([np.array([[0.0, 1.0], [4.0, 1.0]]), np.array([[2.0, 1.0]])])  # pool 0, 4, 2
-    assert sm.STD_FLOOR == 1e-6
     assert np.allclose(s.mean, [2.0, 1.0], rtol=0, atol=1e-15)
     assert np.allclose(s.std, [np.sqrt(8 / 3), sm.STD_FLOOR], rtol=1e-15, atol=0)  # σ² = (4 + 4 + 0) / 3
     assert np.allclose(s.transform([[6.0, 1.5]]), [[4 / np.sqrt(8 / 3), 0.5 / sm.STD_FLOOR]], rtol=1e-12)
@@ -546,24 +505,114 @@ def test_sec3_3_reward_fn_rewards_depend_on_the_states_and_the_rng_of_the_call_o
         assert np.array_equal(a(agent, rng), ref)
 
 
-@pytest.mark.parametrize("method", ["scotil", "smmotil"])
-def test_sec3_3_reward_fn_leaves_out_a_coordinate_constant_in_every_expert_with_a_warning(method):
+def _constant_coordinate_demos():
     demos = [np.column_stack([d, np.full(len(d), 0.5)]) for d in _demos()]  # coordinate 4 constant
+    return demos, [d[:, :4] for d in demos]
+
+
+@pytest.mark.parametrize("method", ["scotil", "smmotil"])
+def test_sec3_3_reward_fn_leaves_out_a_coordinate_constant_in_every_expert(method):
+    demos, reduced_demos = _constant_coordinate_demos()
     agent = demos[0].copy()
     agent[:, 4] += 0.01
-    with pytest.warns(UserWarning, match=r"\b4\b") as record:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the warning is a rule of this file (test_rule_...)
         fn = sm.imitation_reward_fn(method, demos, _rng(65), scotil_atoms=80)
-    assert os.path.basename(record[0].filename) != os.path.basename(sm.__file__)  # points at the caller
-    reduced = sm.imitation_reward_fn(method, [d[:, :4] for d in demos], _rng(65), scotil_atoms=80)
+    reduced = sm.imitation_reward_fn(method, reduced_demos, _rng(65), scotil_atoms=80)
     r = fn(agent, 6)
     assert np.array_equal(r, reduced(agent[:, :4], 6))  # the same rewards as without the coordinate
     assert np.array_equal(r, fn(demos[0], 6)) and r.min() > 0.0  # not a silent 0 for 0.01 off
+
+
+# ---- This file's own input rules: its constants, bounds, tolerances, dtypes and messages -------
+# Not graded (``python test_smmotil.py --rules`` adds them): a student's file may check its inputs its own way.
+def test_rule_documented_constants_have_their_documented_values():
+    assert sm.MAX_ABS == 1e150 and sm.STD_FLOOR == 1e-6 and sm.REWARD_ALPHA == sm.REWARD_BETA == 1.0
+
+
+def test_rule_rng_takes_what_default_rng_takes_and_a_seed_gives_the_same_numbers():
+    ref = sm.sample_directions(5, 4, np.random.default_rng(3))
+    for rng in (3, np.int64(3), np.random.SeedSequence(3), np.random.PCG64(3), np.random.default_rng(3)):
+        assert np.array_equal(sm.sample_directions(5, 4, rng), ref)
+    assert sm.sample_directions(5, 4, None).shape == (5, 4)
+
+
+@pytest.mark.parametrize("name, call", [  # the functions that take states, and the argument they name
+    ("agent", lambda s: sm.sliced_w2_squared(s, np.zeros((2, 4)), np.eye(4))),
+    ("expert", lambda s: sm.sliced_w2_costs(np.zeros((2, 4)), s, np.eye(4))),
+    ("experts[0]", lambda s: sm.barycenter_w2_costs(np.zeros((2, 4)), [s], np.eye(4))),
+    ("measures[1]", lambda s: sm.sliced_mw2_squared([np.zeros((2, 4)), s], np.eye(4))),
+    ("demonstrations[0]", lambda s: sm.Standardizer.fit([s]).std),
+])
+def test_rule_magnitude_bound_max_abs_is_inclusive_and_scaled_by_sqrt_d_for_states_only(name, call):
+    states = np.zeros((2, 4))
+    states[1, 2] = -0.5 * sm.MAX_ABS  # max |entry| · √4 = MAX_ABS: accepted, and the squares stay finite
+    assert np.all(np.isfinite(call(states)))
+    named = rf"(?<![\w\[]){re.escape(name)}(?![\w\]])"  # and the bound on max |entry| * sqrt(d), and the value
+    with pytest.raises(ValueError, match=rf"^(?=.*{named})(?=.*sqrt\(d\)(?!\w))(?=.*1\.2e\+150)"):
+        call(states * 1.2)  # 0.6 · MAX_ABS · √4 = 1.2e150 > MAX_ABS: refused
+    assert sm.w2_1d_costs(np.full(4, -sm.MAX_ABS), np.zeros(4)).sum() == pytest.approx(sm.MAX_ABS ** 2)
+    with pytest.raises(ValueError, match=r"^(?!.*sqrt)(?=.*\bx\b)(?=.*1\.2e\+150)"):  # not states: no √d
+        sm.w2_1d_costs(np.full(4, -1.2 * sm.MAX_ABS), np.zeros(4))
+
+
+def test_rule_unit_norm_and_simplex_tolerances_follow_the_input_dtype():
+    off = _theta(_rng(0), 4, 3) * (1 + 1e-6)  # |norm - 1| = 1e-6: within float32 rounding, not float64
+    for ok in (off.astype(np.float32), np.eye(3, dtype=int)):  # integers: exact
+        assert sm.sliced_w2_squared(np.ones((5, 3)), np.zeros((4, 3)), ok) > 0
+    for bad in (off, (off * (1 + 1e-3)).astype(np.float32)):  # float64 off by 1e-6, float32 off by 1e-3
+        with pytest.raises(ValueError, match=r"\btheta\b"):
+            sm.sliced_w2_squared(np.zeros((5, 3)), np.zeros((4, 3)), bad)
+    points, thirds = [0.0, 1.0, 3.0], np.full(3, 1 / 3, dtype=np.float32)  # sum 1 + 3e-8: float32 rounding only
+    assert sm.barycentric_cost(points, thirds) == pytest.approx(14 / 9, rel=1e-6)
+    assert sm.barycentric_cost(points, [0, 1, 0]) == 0.0  # integers: exact
+    for bad in (thirds.astype(np.float64), thirds * np.float32(1 + 1e-3)):
+        with pytest.raises(ValueError, match=r"\bweights\b"):
+            sm.barycentric_cost(points, bad)
+
+
+def test_rule_a_stack_of_trajectories_is_accepted_as_their_list_everywhere():
+    agent, experts, theta = _smm_problem(49, (12, 12, 12), 9)
+    stack = np.stack(experts)  # (P, T, d)
+    assert np.array_equal(sm.sliced_mw2_costs(agent, stack, theta), sm.sliced_mw2_costs(agent, experts, theta))
+    assert np.array_equal(sm.barycenter_w2_costs(agent, stack, theta), sm.barycenter_w2_costs(agent, experts, theta))
+    assert sm.sliced_mw2_squared(stack, theta) == sm.sliced_mw2_squared(experts, theta)
+    assert np.array_equal(sm.concatenate_and_subsample(stack, 7, 1), sm.concatenate_and_subsample(experts, 7, 1))
+    assert np.array_equal(sm.Standardizer.fit(stack).std, sm.Standardizer.fit(experts).std)
+    assert np.array_equal(sm.imitation_reward_fn("scotil", stack, 2, scotil_atoms=20)(agent, 3),
+                          sm.imitation_reward_fn("scotil", experts, 2, scotil_atoms=20)(agent, 3))
+
+
+def test_rule_float32_inputs_give_the_float64_results_of_the_same_values():
+    agent, experts, theta = _smm_problem(66, (20, 15), 12)
+    a32, e32, t32 = agent.astype(np.float32), [e.astype(np.float32) for e in experts], theta.astype(np.float32)
+    a64, e64 = a32.astype(np.float64), [e.astype(np.float64) for e in e32]
+    assert np.array_equal(sm.sliced_w2_costs(a32, e32[0], theta), sm.sliced_w2_costs(a64, e64[0], theta))
+    assert np.array_equal(sm.sliced_mw2_costs(a32, e32, theta), sm.sliced_mw2_costs(a64, e64, theta))
+    assert sm.sliced_mw2_squared([a32, *e32], theta) == sm.sliced_mw2_squared([a64, *e64], theta)
+    lam32 = np.array([0.2, 0.3, 0.5], dtype=np.float32)
+    assert np.array_equal(sm.mw2_1d_costs([a32[:, 0], e32[0][:, 0], e32[1][:, 0]], lam32),
+                          sm.mw2_1d_costs([a64[:, 0], e64[0][:, 0], e64[1][:, 0]], lam32.astype(np.float64)))
+    # float32 directions: unit vectors to float32 precision only, accepted, float32-close results
+    assert np.abs(np.linalg.norm(t32.astype(np.float64), axis=1) - 1).max() > 1e-9
+    ref = sm.sliced_mw2_costs(a64, e64, theta)
+    assert np.max(np.abs(sm.sliced_mw2_costs(a64, e64, t32) - ref)) <= 1e-5 * np.max(ref)
+    fn, states = sm.imitation_reward_fn("smmotil", [e.astype(np.float32) for e in _demos()], 0), _demos()[0]
+    assert np.array_equal(fn(states.astype(np.float32), 1), fn(states.astype(np.float32).astype(float), 1))
+
+
+@pytest.mark.parametrize("method", ["scotil", "smmotil"])
+def test_rule_a_coordinate_left_out_is_named_in_a_warning_that_points_at_the_caller(method):
+    demos, _ = _constant_coordinate_demos()
+    with pytest.warns(UserWarning, match=r"\b4\b") as record:
+        sm.imitation_reward_fn(method, demos, _rng(65), scotil_atoms=80)
+    assert os.path.basename(record[0].filename) != os.path.basename(sm.__file__)  # points at the caller
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no warning when every coordinate varies
         sm.imitation_reward_fn(method, _demos(), 0, scotil_atoms=80)
 
 
-# ---- Bad input: the exception type, the argument named and the value given ---------------------
+# Bad input: the exception type, the argument named and the value given
 _X, _TH, Z, V, T = np.zeros((4, 3)), np.eye(3), np.zeros, ValueError, TypeError
 
 
@@ -646,7 +695,7 @@ _BAD = [  # (equation-argument, call, exception, the argument named, tokens show
 
 
 @pytest.mark.parametrize("call, exc, name, shown", [row[1:] for row in _BAD], ids=[row[0] for row in _BAD])
-def test_bad_input_raises_the_right_error_naming_the_argument_the_value_given_and_the_expected(call, exc, name, shown):
+def test_rule_bad_input_raises_an_error_naming_the_argument_the_value_given_and_the_expected(call, exc, name, shown):
     with pytest.raises(exc, match=rf"(?<![\w\[]){re.escape(name)}(?![\w\]])") as info:
         call()
     message = str(info.value)
@@ -657,65 +706,131 @@ def test_bad_input_raises_the_right_error_naming_the_argument_the_value_given_an
 
 
 @pytest.mark.parametrize("shape, hint", [((3, 50), True), ((5, 2), False)])  # d = 3 rows: K and d swapped?
-def test_eq5_a_wrong_theta_shape_gets_the_hint_k_and_d_swapped_only_when_theta_has_d_rows(shape, hint):
+def test_rule_a_wrong_theta_shape_gets_the_hint_k_and_d_swapped_only_when_theta_has_d_rows(shape, hint):
     with pytest.raises(ValueError, match=rf"\btheta\b.*\(K, 3\).*{re.escape(str(shape))}(?![\w.])") as info:
         sm.sliced_w2_costs(_X, _X, np.full(shape, shape[1] ** -0.5))
     assert ("swapped" in str(info.value)) == hint
 
 
-# ---- The grading promise, checked on real copies of the module under test --------------------
-def _grade(tmp_path, source=None):
-    """Exit code and output of this file's quick tests run on ``source`` saved as a student's copy."""
-    student, run = tmp_path / "student" / "smmotil.py", tmp_path / "run"  # run: no smmotil.py
-    for folder in (student.parent, run):
-        folder.mkdir()
-    if source is not None:
-        student.write_text(source, encoding="utf-8")
-    shutil.copy(__file__, run / "test_smmotil.py")
-    env = {**os.environ, "SMMOTIL_UNDER_TEST": str(student), "COLUMNS": "400"}  # wide: whole summary lines
-    proc = subprocess.run([sys.executable, "-m", "pytest", "test_smmotil.py", "-q", "-rf", "-p", "no:cacheprovider",
-                           "-m", "not slow"], cwd=run, env=env, capture_output=True, text=True, timeout=600)
-    return proc.returncode, proc.stdout + proc.stderr
+# ---- The grading command: python test_smmotil.py [--rules] [--timeout S] student_smmotil.py -------
+# Run as a script, this file starts pytest on itself with the plugin below (hooks live in plugins, not
+# in test modules); pytest imports it anew as a test module, on the file that SMMOTIL_UNDER_TEST names.
+def _equations(name):
+    """The rows a test counts in, from its name: test_eq1_eq5_x -> [(0, 1), "Eq. (1)"], [(0, 5), "Eq. (5)"]."""
+    rows, rest = [], name[len("test_"):]
+    while match := re.match(r"(?:eq(\d+)|sec(\d+)_(\d+)|(rule))_", rest):
+        eq, sec, sub, rule = match.groups()
+        rows.append(((0, int(eq)), f"Eq. ({eq})") if eq else ((1, int(sec), int(sub)), f"Sec. {sec}.{sub}")
+                    if sec else ((2,), "Rules"))
+        rest = rest[match.end():]
+    return rows or [((3,), "Other")]
 
 
-def _private_names(source):
-    """The private names (_name, not __dunder__) that ``source`` defines at module level."""
-    names = set()
-    for node in ast.parse(source).body:
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-            names.add(node.name)
-        elif isinstance(node, (ast.Import, ast.ImportFrom)):
-            names |= {(a.asname or a.name).split(".")[0] for a in node.names}
-        else:  # assignments: x = ..., x: T = ..., x += ...
-            targets = getattr(node, "targets", []) + [getattr(node, "target", None)]
-            names |= {n.id for t in targets if t for n in ast.walk(t) if isinstance(n, ast.Name)}
-    return {name for name in names if name.startswith("_") and not name.endswith("__")}
+def _running(frame, path):
+    """The innermost public function of the file ``path`` on the stack from ``frame``, or None."""
+    while frame is not None:
+        code = frame.f_code
+        if os.path.abspath(code.co_filename) == path and not code.co_name.startswith(("_", "<")):
+            return f"{code.co_name} (line {frame.f_lineno})"
+        frame = frame.f_back
+    return None
 
 
-@pytest.mark.slow
-def test_eq1_to_sec3_3_pass_on_a_copy_with_every_private_name_renamed(tmp_path):
-    source = pathlib.Path(sm.__file__).read_text(encoding="utf-8")
-    private = _private_names(source)
-    for name in private:  # e.g. _x -> _renamed_x, wherever it occurs
-        source = re.sub(rf"(?<![\w.]){re.escape(name)}(?!\w)", "_renamed" + name, source)
-    assert private and not _private_names(source) & private
-    code, output = _grade(tmp_path, source)
-    assert code == 0, output[-4000:]
+class Grading:
+    """pytest plugin of the grading command: leaves out the rules, bounds each test, prints the table."""
+
+    def __init__(self, path, rules, timeout):
+        self.path, self.rules, self.timeout = path, rules, timeout
+        self.rows = {}  # nodeid -> the rows it counts in, from its name
+        self.outcomes = {}  # nodeid -> ("passed" | "failed" | "skipped", the first line of the reason)
+        self.load_error = None
+
+    def pytest_collection_modifyitems(self, config, items):
+        name = {item: getattr(item, "originalname", item.name) for item in items}  # without parameters
+        rules = [item for item in items if name[item].startswith("test_rule_")]
+        if not self.rules:
+            items[:] = [item for item in items if item not in rules]
+            config.hook.pytest_deselected(items=rules)
+        self.rows = {item.nodeid: _equations(name[item]) for item in items}
+        modules = [item.module for item in items if getattr(item, "module", None)]
+        self.load_error = getattr(modules[0], "LOAD_ERROR", None) if modules else None
+        for oracle in ("ot", "scipy.optimize"):  # the test-only oracles load now, outside each test's bound
+            try:
+                importlib.import_module(oracle)
+            except ImportError:
+                pass  # their tests skip, with the reason
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_call(self, item):
+        if not hasattr(signal, "setitimer"):  # Windows has no SIGALRM: no bound
+            yield
+            return
+
+        def stop(signum, frame):  # the test's own code, or the student's, stops here with an error
+            running = _running(frame, self.path)
+            raise TimeoutError(f"{running} did not return within {self.timeout:g} s" if running
+                               else f"the test did not end within {self.timeout:g} s")
+
+        previous = signal.signal(signal.SIGALRM, stop)
+        signal.setitimer(signal.ITIMER_REAL, self.timeout, self.timeout)  # and again, if it is caught
+        try:
+            yield
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+
+    def pytest_runtest_logreport(self, report):
+        crash = getattr(report.longrepr, "reprcrash", None)
+        reason = crash.message if crash else report.longrepr[2] if isinstance(report.longrepr, tuple) else ""
+        reason = " ".join(str(reason).removeprefix("Skipped: ").split())  # one line
+        reason = reason if len(reason) <= 160 else reason[:159] + "…"
+        if report.failed:  # in any phase
+            self.outcomes[report.nodeid] = ("failed", reason)
+        elif report.skipped:
+            self.outcomes.setdefault(report.nodeid, ("skipped", reason))
+        elif report.when == "call":
+            self.outcomes.setdefault(report.nodeid, ("passed", ""))
+
+    def pytest_terminal_summary(self, terminalreporter):
+        write = terminalreporter.write_line
+        terminalreporter.write_sep("-", "by equation: passed/run (a test named for two counts in both)")
+        if self.load_error:  # said once; each test failed with it
+            write(f"{self.load_error} (the file does not import: every test fails)")
+        table = {}
+        for nodeid, (outcome, reason) in self.outcomes.items():
+            for key, label in self.rows.get(nodeid, _equations(nodeid.split("::")[-1])):
+                table.setdefault((key, label), []).append((nodeid.split("::")[-1], outcome, reason))
+        for (_, label), tests in sorted(table.items()):
+            passed = sum(outcome == "passed" for _, outcome, _ in tests)
+            skipped = [reason for _, outcome, reason in tests if outcome == "skipped"]
+            note = f"   {len(skipped)} skipped: " + "; ".join(dict.fromkeys(skipped)) if skipped else ""
+            write(f"{label:<10}{passed:>4}/{len(tests) - len(skipped)}{note}")
+            for name, outcome, reason in tests:
+                if outcome == "failed" and not self.load_error:
+                    write(f"    {name}: {reason}")
 
 
-@pytest.mark.slow
-def test_eq3_a_copy_without_multimarginal_cost_fails_only_eq3_tests_each_naming_it(tmp_path):
-    # renamed wherever it occurs, so the functions built on it still work: only the public name is gone
-    source = pathlib.Path(sm.__file__).read_text(encoding="utf-8")
-    source = re.sub(r"\bmultimarginal_cost\b", "multimarginal_cost_removed", source)
-    assert "def multimarginal_cost_removed(" in source
-    code, output = _grade(tmp_path, source)
-    failed = re.findall(r"^FAILED (\S+) - (.*)$", output, re.M)
-    assert code == 1 and failed and re.search(r"\b\d+ failed, \d+ passed\b", output), output[-4000:]
-    assert all("eq3" in test and "'multimarginal_cost'" in why for test, why in failed), failed
+def main(argv=None):
+    """The grading command; returns pytest's exit code."""
+    parser = argparse.ArgumentParser(prog="python test_smmotil.py", description=(
+        "Grade a copy of smmotil.py: the tests named for an equation or section, a table by equation, "
+        "then pytest's tally. Options after the file go to pytest (e.g. -k eq2, --tb=short)."))
+    parser.add_argument("path", help="the student's smmotil.py (any file name)")
+    parser.add_argument("--rules", action="store_true", help="also run this file's input rules (test_rule_...)")
+    parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                        help="seconds each test may take before it fails (default 10; POSIX only)")
+    args, pytest_args = parser.parse_known_args(argv)
+    if not os.path.isfile(args.path):
+        parser.error(f"{args.path} is not a file")
+    if not args.timeout > 0:
+        parser.error(f"--timeout must be > 0 seconds, got {args.timeout:g}")
+    path = os.path.abspath(args.path)
+    os.environ["SMMOTIL_UNDER_TEST"] = path
+    for backend in ("PYTORCH", "JAX", "TENSORFLOW", "CUPY"):  # POT's oracles need its numpy backend only
+        os.environ.setdefault(f"POT_BACKEND_DISABLE_{backend}", "1")
+    return pytest.main([os.path.abspath(__file__), "-q", "--tb=no", "-rN", "-p", "no:cacheprovider", *pytest_args],
+                       plugins=[Grading(path, args.rules, args.timeout)])
 
 
-@pytest.mark.slow
-def test_eq1_to_sec3_3_grading_a_path_that_is_not_a_file_is_a_clear_error(tmp_path):
-    code, output = _grade(tmp_path)  # no file written
-    assert code != 0 and "FileNotFoundError" in output and str(tmp_path / "student" / "smmotil.py") in output
+if __name__ == "__main__":
+    sys.exit(main())
