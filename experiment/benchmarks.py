@@ -45,9 +45,9 @@ import numpy as np
 import dqn_numpy as dq
 import envs
 import smmotil
-from experiment import experts, figure3, runs
+from experiment import experts, prepare, runs
 
-OUTPUT = figure3.FIGURES_DIR / "benchmarks.json"
+OUTPUT = prepare.FIGURES_DIR / "benchmarks.json"
 """Where `main` writes the table (next to the figures the README shows)."""
 BENCH_SEED = 0
 """Seed of every benchmark input (actions, states, directions, network)."""
@@ -401,10 +401,10 @@ def bench_end_to_end(sizes):
     read from ``figures/summary.json``, written by ``python reproduce.py``.
     """
     e = sizes.e2e_episodes  # the score windows shrink with a tiny run (smoke test)
-    config = runs.ExperimentConfig(episodes=e, final_window=min(30, e), moving_window=min(10, e))
+    config = runs.ExperimentConfig(episodes=e)  # its windows shorten to a short run
     _, wall, parts = _timed_shares(lambda: runs.imitate("smmotil", "pendulum-length", 0, config))
     shares = ", ".join(f"{k} {100 * v / wall:.0f}%" for k, v in parts.items())
-    summary_path = figure3.FIGURES_DIR / "summary.json"
+    summary_path = prepare.FIGURES_DIR / "summary.json"
     seeds = 10  # the full reproduction's
     n_runs = (len(experts.SETTINGS) * len(runs.METHODS)  # Figure 3: methods per setting,
               + len(envs.PAPER_EXPERTS) * len(runs.CONTROLS)) * seeds  # controls per env

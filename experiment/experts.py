@@ -8,8 +8,9 @@ observations s_1..s_T; and a JSON string `meta` with each expert's parameters an
 
     train_expert    -- one expert and its demonstration
     ExpertSet       -- the five demonstrations of a setting
-    save_experts, load_experts, ensure_experts  -- the cache in data/
     write_experts, read_experts  -- any such file (the regime map's spread experts too)
+    CachedSet, ensure_cached     -- one file of the cache in data/; load it or train it
+    save_experts, load_experts, ensure_experts  -- Table 1's files in that cache
 """
 
 from __future__ import annotations
@@ -139,20 +140,6 @@ def write_experts(expert_set, path, **meta):
     sweep.atomic_write(path, lambda f: np.savez(f, **arrays))
 
 
-def save_experts(expert_set, data_dir=DATA_DIR):
-    """Write an ExpertSet to its cache file in `data_dir` (write_experts)."""
-    write_experts(expert_set, expert_file(expert_set.setting, data_dir))
-
-
-def load_experts(setting, data_dir=DATA_DIR):
-    """Read and check the cached demonstrations of one setting (read_experts), those of
-    Table 1; the remedy named for a bad file is ``--regenerate-experts``."""
-    sweep.check_choice("setting", setting, SETTINGS)
-    return read_experts(expert_file(setting, data_dir), setting, expert_params(setting),
-                        f"retrain it with: python reproduce.py --regenerate-experts "
-                        f"--experts-only --settings {setting}")
-
-
 def read_experts(path, setting, params, remedy):
     """The ExpertSet of `setting` written to `path` by write_experts, checked against the
     experts' constructor `params` (one dict each).
@@ -191,42 +178,105 @@ def read_experts(path, setting, params, remedy):
     return ExpertSet(setting, states, tuple(meta["experts"]))
 
 
+@dataclasses.dataclass(frozen=True)
+class CachedSet:
+    """One file of the demonstration cache: which experts it holds and how lines name it."""
+
+    setting: str
+    """Key of SETTINGS: the experts' environment and the agent they are meant for."""
+    params: tuple
+    """The experts' constructor parameters, one dict each, in order."""
+    path: Path
+    """The .npz file (write_experts, read_experts)."""
+    label: str
+    """How a progress line names the set: its setting, or e.g. "pendulum-length spread 2"."""
+    remedy: str
+    """What a damaged or mismatched file's ValueError tells the user to do."""
+    meta: dict = dataclasses.field(default_factory=dict)
+    """Keywords written into the file's meta besides the experts' (e.g. {"spread": 2})."""
+    timed: bool = False
+    """True: a trained expert's progress line gives its training time too."""
+
+    def load(self):
+        """The ExpertSet in `path`, checked (read_experts): FileNotFoundError when absent."""
+        return read_experts(self.path, self.setting, self.params, self.remedy)
+
+    def save(self, expert_set):
+        """Write `expert_set` to `path`, atomically (write_experts)."""
+        write_experts(expert_set, self.path, **self.meta)
+
+
+def ensure_cached(wanted, regenerate=False, executor=None, workers=None, config=None,
+                  progress=print):
+    """Load each CachedSet of `wanted` (dict key -> CachedSet), training the experts of the
+    missing ones (or of every one with ``regenerate=True``) with train_expert (`config`:
+    an ExpertConfig, default Table 1's) on `executor` (default: sweep.pool(workers)); a set
+    is saved as soon as its experts are all trained, and a progress line names each expert.
+
+    Returns dict key -> ExpertSet, in the order of `wanted`. Raises RuntimeError naming the
+    trainings that failed (the sets they leave incomplete are not saved).
+    """
+    if not isinstance(regenerate, bool):
+        raise TypeError(f"regenerate must be a bool, got {regenerate!r}")
+    config = ExpertConfig() if config is None else config
+    out, calls, done = {}, {}, {}
+    for key, cached in wanted.items():
+        if not regenerate and cached.path.exists():
+            out[key] = cached.load()
+            continue
+        for i, p in enumerate(cached.params):
+            calls[key, i] = (train_expert, (SETTINGS[cached.setting][0], p, config))
+
+    def report(call, result):
+        (key, _), (_, meta) = call, result
+        cached = wanted[key]
+        done[call] = result
+        progress(f"expert {cached.label} {meta['params']}: eval return "
+                 f"{meta['eval_return_mean']:.1f}, demo length {meta['demo_length']}"
+                 + (f", {meta['seconds']:.0f} s" if cached.timed else ""))
+        n = len(cached.params)
+        if all((key, j) in done for j in range(n)):
+            out[key] = ExpertSet(cached.setting, tuple(done[key, j][0] for j in range(n)),
+                                 tuple(done[key, j][1] for j in range(n)))
+            cached.save(out[key])
+
+    folders = ", ".join(sorted({str(c.path.parent) for c in wanted.values()}))
+    _, failures = sweep.execute(calls, executor, workers, report, progress,
+                                lambda: f"the expert sets saved so far are in {folders}")
+    if failures:
+        raise RuntimeError("expert trainings failed: " + "; ".join(map(str, failures)))
+    return {key: out[key] for key in wanted}
+
+
+def cached_set(setting, data_dir=DATA_DIR):
+    """The CachedSet of Table 1's experts of `setting` in `data_dir`."""
+    sweep.check_choice("setting", setting, SETTINGS)
+    return CachedSet(setting, expert_params(setting), expert_file(setting, data_dir), setting,
+                     f"retrain it with: python reproduce.py --regenerate-experts "
+                     f"--experts-only --settings {setting}")
+
+
+def save_experts(expert_set, data_dir=DATA_DIR):
+    """Write a Table 1 ExpertSet to its cache file in `data_dir` (write_experts)."""
+    cached_set(expert_set.setting, data_dir).save(expert_set)
+
+
+def load_experts(setting, data_dir=DATA_DIR):
+    """Read and check the cached demonstrations of one setting (read_experts), those of
+    Table 1; the remedy named for a bad file is ``--regenerate-experts``."""
+    return cached_set(setting, data_dir).load()
+
+
 def ensure_experts(settings=tuple(SETTINGS), regenerate=False, executor=None, workers=None,
                    data_dir=DATA_DIR, config=None, progress=print):
     """Load the cached demonstrations of `settings`, training the missing ones (or every
-    one with ``regenerate=True``) on `executor` (default: sweep.pool(workers)).
+    one with ``regenerate=True``): ensure_cached of their CachedSets in `data_dir`.
 
     Returns dict setting -> ExpertSet.
     """
     settings = sweep.check_names("settings", settings, SETTINGS)
-    if not isinstance(regenerate, bool):
-        raise TypeError(f"regenerate must be a bool, got {regenerate!r}")
-    config = ExpertConfig() if config is None else config
-    out, calls = {}, {}
-    for setting in settings:
-        if not regenerate and expert_file(setting, data_dir).exists():
-            out[setting] = load_experts(setting, data_dir)
-            continue
-        for i, p in enumerate(expert_params(setting)):
-            calls[setting, i] = (train_expert, (SETTINGS[setting][0], p, config))
-    if not calls:
-        return out
-
-    def report(key, result):
-        progress(f"expert {key[0]} {result[1]['params']}: eval return "
-                 f"{result[1]['eval_return_mean']:.1f}, demo length {result[1]['demo_length']}")
-
-    results, failures = sweep.execute(calls, executor, workers, report, progress,
-                                      lambda: f"no expert set was saved to {data_dir}")
-    if failures:
-        raise RuntimeError("expert trainings failed: " + "; ".join(map(str, failures)))
-    for setting in dict.fromkeys(s for s, _ in calls):
-        n = len(expert_params(setting))
-        expert_set = ExpertSet(setting, tuple(results[setting, i][0] for i in range(n)),
-                               tuple(results[setting, i][1] for i in range(n)))
-        save_experts(expert_set, data_dir)
-        out[setting] = expert_set
-    return out
+    return ensure_cached({s: cached_set(s, data_dir) for s in settings}, regenerate,
+                         executor, workers, config, progress)
 
 
 def random_expert_set(setting, steps=40, seed=0):

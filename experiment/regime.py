@@ -7,13 +7,14 @@ pendulum-length and cartpole-length (KNOB_SETTINGS), everything else as in Figur
 
     cut_expert, farthest_expert  -- knob 1, a failing expert: one demonstration cut to k states
     spread_params                -- knob 2, spread dynamics: Table 1's log-spread times s
-    ensure_spread_experts        -- their experts, trained as Table 1's, cached in data/
+    spread_set, ensure_spread_experts  -- their experts, trained and cached as Table 1's
     separation                   -- x: SW2²(mixture, barycenter), standardised units
     Cell, CELLS, CHOSEN          -- the cells of the map, chosen by their measured separation
     cells_for, runs_per_seed     -- the cells on some panels; the runs they hold per seed
     run_regime, format_regime    -- y: SMMOTIL − SCOTIL of the final score per cell, and where
                                     the final agents end; writes regime.json and regime.png
-    plot_regime, plot_picture    -- the map; one cell's targets and agents in a plane
+                                    (figures.plot_regime; figures.plot_picture draws the
+                                    picture of one cell's targets and agents)
 
 Every run goes through runs.make_task and sweep.run_tasks, so it is saved, resumed and
 reused like Figure 3's: the Table 1 cells are Figure 3's runs and the ablation the targets
@@ -33,8 +34,7 @@ import numpy as np
 
 import envs
 import smmotil
-from experiment import experts, figures, runs, stats, studies, sweep
-from experiment.figure3 import RESULTS_DIR, Sweep, prepared
+from experiment import experts, figures, prepare, runs, stats, studies, sweep
 
 KNOB_SETTINGS = ("pendulum-length", "cartpole-length")
 """The panels both knobs turn: five 200-state demonstrations each, from experts that succeed."""
@@ -106,60 +106,32 @@ def spread_file(setting, s, data_dir=experts.DATA_DIR):
     return Path(data_dir) / f"experts_{setting}-spread{s}.npz"
 
 
+def spread_set(setting, s, data_dir=experts.DATA_DIR):
+    """The experts.CachedSet of the spread-`s` experts of `setting` in `data_dir`."""
+    return experts.CachedSet(setting, spread_params(setting, s), spread_file(setting, s, data_dir),
+                             f"{setting} spread {s}", "delete it and run `python reproduce.py "
+                             "--regime` to retrain it", {"spread": s}, timed=True)
+
+
 def load_spread_experts(setting, s, data_dir=experts.DATA_DIR):
     """Read and check the cached spread-`s` experts of `setting` (experts.read_experts):
     FileNotFoundError when absent; ValueError naming the file when it is damaged or holds
     other parameters."""
-    return experts.read_experts(spread_file(setting, s, data_dir), setting,
-                                spread_params(setting, s),
-                                "delete it and run `python reproduce.py --regime` to retrain it")
-
-
-def save_spread_experts(expert_set, s, data_dir=experts.DATA_DIR):
-    """Write the spread-`s` ExpertSet to `spread_file`, atomically (experts.write_experts)."""
-    experts.write_experts(expert_set, spread_file(expert_set.setting, s, data_dir), spread=s)
+    return spread_set(setting, s, data_dir).load()
 
 
 def ensure_spread_experts(settings=KNOB_SETTINGS, spreads=SPREADS, executor=None,
                           workers=None, data_dir=experts.DATA_DIR, config=None,
                           progress=print):
-    """Load the cached spread experts of every (setting, s), training the missing ones with
-    experts.train_expert (`config`: an ExpertConfig, default Table 1's) on `executor`
-    (default: sweep.pool(workers)); a set is saved as soon as its five experts are trained.
+    """Load the cached spread experts of every (setting, s), training the missing ones as
+    Table 1's (experts.ensure_cached; `config`: an ExpertConfig, default Table 1's).
 
-    Returns dict (setting, s) -> ExpertSet.
+    Returns dict (setting, s) -> ExpertSet, by setting then s.
     """
     settings = sweep.check_names("settings", settings, experts.SETTINGS)
-    config = experts.ExpertConfig() if config is None else config
-    out, calls = {}, {}
-    for setting in settings:
-        for s in spreads:
-            if spread_file(setting, s, data_dir).exists():
-                out[setting, s] = load_spread_experts(setting, s, data_dir)
-                continue
-            for i, p in enumerate(spread_params(setting, s)):
-                calls[setting, s, i] = (experts.train_expert,
-                                        (experts.SETTINGS[setting][0], p, config))
-    done = {}
-
-    def report(key, result):
-        setting, s, i = key
-        done[key] = result
-        progress(f"expert {setting} spread {s} {result[1]['params']}: eval return "
-                 f"{result[1]['eval_return_mean']:.1f}, demo length "
-                 f"{result[1]['demo_length']}, {result[1]['seconds']:.0f} s")
-        n = len(spread_params(setting, s))
-        if all((setting, s, j) in done for j in range(n)):
-            expert_set = experts.ExpertSet(setting, tuple(done[setting, s, j][0] for j in range(n)),
-                                           tuple(done[setting, s, j][1] for j in range(n)))
-            save_spread_experts(expert_set, s, data_dir)
-            out[setting, s] = expert_set
-
-    _, failures = sweep.execute(calls, executor, workers, report, progress,
-                                lambda: f"spread experts saved so far are in {data_dir}")
-    if failures:
-        raise RuntimeError("expert trainings failed: " + "; ".join(map(str, failures)))
-    return {key: out[key] for key in sorted(out, key=lambda k: (settings.index(k[0]), k[1]))}
+    wanted = {(g, s): spread_set(g, s, data_dir) for g in settings for s in spreads}
+    wanted = {k: wanted[k] for k in sorted(wanted, key=lambda k: (settings.index(k[0]), k[1]))}
+    return experts.ensure_cached(wanted, False, executor, workers, config, progress)
 
 
 # ---------------------------------------------------------------------------------------
@@ -350,20 +322,19 @@ def runs_per_seed(cells):
     return len(cells) * len(runs.METHODS) + len(env_names) * len(SCALE)
 
 
-def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None,
-               results_dir=RESULTS_DIR / "full", figures_dir=None, config=None,
-               expert_sets=None, spread_sets=None, progress=print):
+def run_regime(cells=CELLS, sweep_args=None, spread_sets=None):
     """The regime map: per cell, the separation of the targets (x), SMMOTIL − SCOTIL of the
     final score over `seeds` with its bootstrap interval and verdict (y, stats.study_cell),
     each method's d(barycenter) − d(mixture) at the end (studies.target_distances of the
     final agents' greedy states, mean and interval over seeds) and SMMOTIL − SCOTIL of it,
     and the final scores of the controls of SCALE; Holm's correction over all cells.
 
-    `cells` is a list of Cells; `expert_sets` the Table 1 demonstrations (default: the
-    cached ones), `spread_sets` dict (setting, s) -> ExpertSet (default:
-    ensure_spread_experts, training the missing ones). Saved runs are reused (by default
-    those of the full reproduction and the targets study). Writes ``regime.json`` to
-    results_dir and figures_dir (default: results_dir) and ``regime.png``; returns that dict.
+    `cells` is a list of Cells; `sweep_args` a prepare.Sweep (None: Sweep(), 10 seeds),
+    whose expert_sets are the Table 1 demonstrations (default: the cached ones);
+    `spread_sets` dict (setting, s) -> ExpertSet (default: ensure_spread_experts, training
+    the missing ones). Saved runs are reused (by default those of the full reproduction
+    and the targets study). Writes ``regime.json`` to results_dir and figures_dir
+    (default: results_dir) and ``regime.png`` (figures.plot_regime); returns that dict.
     Raises RuntimeError naming the runs that crashed, after the others are saved, and writes
     nothing then.
     """
@@ -374,12 +345,9 @@ def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None
     if len(set(names)) != len(names):
         raise ValueError(f"cells must be distinct, got {names}")
     settings = list(dict.fromkeys(c.setting for c in cells))
-    args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
-                 results_dir=results_dir, figures_dir=figures_dir, config=config,
-                 expert_sets=expert_sets, progress=progress)
     env_names = list(dict.fromkeys(experts.SETTINGS[g][0] for g in settings))
-    with prepared(sweep.check_names("settings", settings, experts.SETTINGS), args,
-                  runs_per_seed=runs_per_seed(cells)) as sw:
+    with prepare.prepared(sweep.check_names("settings", settings, experts.SETTINGS), sweep_args,
+                          runs_per_seed=runs_per_seed(cells)) as sw:
         seeds, config = sw.seeds, sw.config
         start = time.perf_counter()
         if spread_sets is None:
@@ -402,7 +370,7 @@ def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None
         results, computed = sw.run_all(tasks)
 
         def final(key):
-            return float(np.mean(results[key]["return"][-config.final_window:]))
+            return runs.final_score(results[key], config)
         rng = np.random.default_rng(np.random.SeedSequence([len(seeds), 26]))
         study = {"seeds": seeds, "draws": studies.TARGET_DRAWS,
                  "config": sweep.canonical(dataclasses.asdict(config)),
@@ -440,89 +408,8 @@ def run_regime(cells=CELLS, seeds=10, episodes=None, executor=None, workers=None
             scores, 1.0 - config.confidence)
         study["confidence"] = config.confidence
         study["code"] = sweep.code_digests(runs.code_files("smmotil"))
-        study["computed_runs"] = computed
-        study["seconds"] = time.perf_counter() - start
-        sweep.write_json(study, (sw.results_dir, sw.figures_dir), "regime.json")
-        plot_regime(study, sw.figures_dir)
+        sw.write(study, "regime.json", figures.plot_regime, computed, start)
     return study
-
-
-MARKERS = {"table 1": "o", "ablation": "s", "cut": "v", "spread": "D", "spread + cut": "^"}
-"""The marker of each knob on the map."""
-COLOURS = {"Pendulum": "C0", "CartPole": "C1"}
-"""The colour of each environment on the map."""
-
-
-def cell_label(entry):
-    """A cell's short label on the map: the panel's name for a Table 1 cell or the ablation,
-    else its spread and cut ("s=2 k=8")."""
-    if entry["knob"] in ("table 1", "ablation"):
-        return entry["setting"] + ("-4experts" if entry["knob"] == "ablation" else "")
-    return " ".join([f"s={entry['spread']}"] * (entry["spread"] != 1)
-                    + [f"k={entry['cut']}"] * (entry["cut"] is not None))
-
-
-def plot_regime(study, figures_dir=None):
-    """The map against the targets' separation (log scale): top, SMMOTIL − SCOTIL of the
-    final score over the environment's scale (|true-reward DQN − random policy|, SCALE);
-    bottom, SMMOTIL − SCOTIL of d(barycenter) − d(mixture) of the final agents (below 0:
-    SMMOTIL's agents relatively nearer the barycenter). Intervals at the study's level; one
-    marker per knob, one colour per environment, filled where the interval excludes 0.
-    Writes ``regime.png``."""
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-
-    fig = Figure(figsize=(8, 7), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True)
-    for e in study["cells"].values():
-        env_name = experts.SETTINGS[e["setting"]][0]
-        scale = study["scale"][env_name]
-        unit = abs(scale["true_reward"] - scale["random"]) or 1.0  # 0 only in a too-short run
-        colour, x = COLOURS[env_name], e["separation"]
-        for ax, t, u in ((top, e["score"], unit), (bottom, e["nearness"], 1.0)):
-            y, low, high = t["difference"] / u, t["ci_low"] / u, t["ci_high"] / u
-            filled = t["ci_low"] > 0 or t["ci_high"] < 0
-            ax.errorbar(x, y, yerr=[[y - low], [high - y]], fmt=MARKERS[e["knob"]],
-                        color=colour, capsize=2, ms=6, mfc=colour if filled else "white")
-        top.annotate(cell_label(e), (x, e["score"]["ci_high"] / unit), xytext=(0, 3),
-                     textcoords="offset points", fontsize=6, color=colour, rotation=60)
-    for ax in (top, bottom):
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xscale("log")
-    top.set_ylabel("SMMOTIL − SCOTIL, final score\n/ |true-reward DQN − random policy|")
-    bottom.set_ylabel("SMMOTIL − SCOTIL of\nd(barycenter) − d(mixture), SW2²")
-    bottom.set_xlabel("separation of the targets: SW2²(mixture, barycenter), standardised")
-    handles = [Line2D([], [], ls="", marker=m, color="0.3", label=k) for k, m in MARKERS.items()]
-    handles += [Line2D([], [], ls="", marker="o", color=c, label=e) for e, c in COLOURS.items()]
-    top.margins(y=0.2)
-    fig.legend(handles=handles, fontsize=7, loc="outside right upper")
-    if figures_dir is not None:
-        figures.save_figure(fig, Path(figures_dir) / "regime.png")
-    return fig
-
-
-def plot_picture(study):
-    """The pictured cell (PICTURED) in the plane of its demonstrations' first two principal
-    directions: the mixture's and the barycenter's points, and each method's final agents
-    (every seed's greedy states). Returns the Figure."""
-    from matplotlib.figure import Figure
-
-    pic = study["picture"]
-    fig = Figure(figsize=(5.5, 4.5), layout="constrained")
-    ax = fig.subplots()
-    ax.scatter(*np.transpose(pic["mixture"]), s=8, color="0.65", label="mixture (SCOTIL's target)")
-    ax.scatter(*np.transpose(pic["barycenter"]), s=10, marker="x", color="k",
-               label="barycenter (SMMOTIL's target)")
-    for m, seeds in pic["agents"].items():
-        label, colour, _ = figures.STYLE[m]
-        ax.scatter(*np.transpose(np.concatenate(seeds)), s=6, color=colour, alpha=0.5,
-                   label=f"{label} final agents")
-    share = pic["explained"]
-    ax.set_xlabel(f"first principal direction ({share[0]:.0%} of the variance)")
-    ax.set_ylabel(f"second ({share[1]:.0%})")
-    ax.set_title(f"{pic['cell']}: the targets and where the agents end", fontsize=9)
-    ax.legend(fontsize=7, markerscale=2)
-    return fig
 
 
 def format_regime(study):

@@ -63,9 +63,11 @@ class ExperimentConfig:
     """Per-step reward of the constant control: about the mean imitation reward per step of
     the full run (`mean_imitation_reward_per_step` in figures/summary.json)."""
     moving_window: int = 10
-    """Episodes in the moving average of the true return plotted in Figure 3."""
+    """Episodes in the moving average of the true return plotted in Figure 3 (<= episodes;
+    this default shortens to a shorter run)."""
     final_window: int = 30
-    """Last episodes whose mean true return is a run's final score (<= episodes)."""
+    """Last episodes whose mean true return is a run's final score (<= episodes; this
+    default shortens to a shorter run)."""
     pendulum_version: str = "v0"
     """Pendulum dynamics for the agent; the paper used gym's Pendulum-v0."""
     bootstrap_samples: int = 10000
@@ -87,7 +89,9 @@ class ExperimentConfig:
             raise ValueError(f"reward_beta must be >= 0, got {self.reward_beta!r}")
         if not 0.0 < self.confidence < 1.0:
             raise ValueError(f"confidence must be in (0, 1), got {self.confidence!r}")
-        for name in ("final_window", "moving_window"):
+        for name in ("final_window", "moving_window"):  # a default window fits a short run
+            if getattr(self, name) == getattr(ExperimentConfig, name) > self.episodes:
+                object.__setattr__(self, name, self.episodes)
             if getattr(self, name) > self.episodes:
                 raise ValueError(f"{name} must be <= episodes ({self.episodes}), got "
                                  f"{getattr(self, name)}; lower {name} or raise episodes")
@@ -243,11 +247,15 @@ def make_task(group, method, seed, config, expert_set=None, name=None, code=None
                       arrays)
 
 
-def final_score(config):
-    """The progress line's note on a finished run: its final score (mean true return of
-    the last ``config.final_window`` episodes)."""
-    return lambda arrays: (f"final return "
-                           f"{float(np.mean(arrays['return'][-config.final_window:])):.1f}")
+def final_score(history, config, key="return"):
+    """A run's final score: the mean of ``history[key]`` (the true return per episode, or
+    another per-episode array) over its last ``config.final_window`` episodes."""
+    return float(np.mean(history[key][-config.final_window:]))
+
+
+def final_note(config):
+    """The progress line's note on a finished run: its final score."""
+    return lambda arrays: f"final return {final_score(arrays, config):.1f}"
 
 
 def check_expert_sets(expert_sets, settings):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from experiment import sweep
-from experiment.runs import METHODS
+from experiment.runs import METHODS, final_score
 
 
 SCORES = {
@@ -202,8 +202,7 @@ def summarize(panels, seeds, config):
             if not runs:
                 continue
             curves = np.array([moving_average(r["return"], config.moving_window) for r in runs])
-            per_seed[m] = {"final": np.array([np.mean(r["return"][-config.final_window:])
-                                              for r in runs]),
+            per_seed[m] = {"final": np.array([final_score(r, config) for r in runs]),
                            "whole_run": np.array([np.mean(r["return"]) for r in runs])}
             stats = {"n_seeds": len(runs), "curve_mean": curves.mean(axis=0).tolist(),
                      "curve_std": curves.std(axis=0).tolist()}

@@ -24,8 +24,7 @@ import numpy as np
 import dqn_numpy
 import envs
 import smmotil
-from experiment import experts, figures, runs, stats, sweep
-from experiment.figure3 import FIGURES_DIR, RESULTS_DIR, Sweep, prepared
+from experiment import experts, figures, prepare, runs, stats, sweep
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,10 +68,9 @@ def sensitivity_runs_per_seed(settings, choices):
 
 
 def run_sensitivity(settings=tuple(experts.SETTINGS), choices=tuple(SENSITIVITY),
-                    seeds=SENSITIVITY_SEEDS, episodes=None, executor=None, workers=None,
-                    results_dir=RESULTS_DIR / "full", figures_dir=None, config=None,
-                    expert_sets=None, progress=print):
-    """SMMOTIL − SCOTIL of the final score with each Choice applied alone to `config`.
+                    sweep_args=None):
+    """SMMOTIL − SCOTIL of the final score with each Choice applied alone to the config of
+    `sweep_args` (a prepare.Sweep; None: Sweep(), SENSITIVITY_SEEDS seeds).
 
     Per (panel, choice) cell: stats.study_cell (bootstrap interval and p-value, verdict),
     and over the table Holm's correction and the number of cells that chance alone would
@@ -81,11 +79,9 @@ def run_sensitivity(settings=tuple(experts.SETTINGS), choices=tuple(SENSITIVITY)
     """
     settings = sweep.check_names("settings", settings, experts.SETTINGS)
     choices = sweep.check_names("choices", choices, SENSITIVITY)
-    args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
-                 results_dir=results_dir, figures_dir=figures_dir, config=config,
-                 expert_sets=expert_sets, progress=progress)
     per_seed = sensitivity_runs_per_seed(settings, choices)
-    with prepared(settings, args, runs_per_seed=per_seed) as sw:
+    with prepare.prepared(settings, sweep_args, runs_per_seed=per_seed,
+                          seeds=SENSITIVITY_SEEDS) as sw:
         seeds, base, expert_sets = sw.seeds, sw.config, sw.expert_sets
         start = time.perf_counter()
         cells_of = [(c, g) for c in choices for g in settings
@@ -104,18 +100,16 @@ def run_sensitivity(settings=tuple(experts.SETTINGS), choices=tuple(SENSITIVITY)
                 if (c, g) not in cells_of:
                     continue
                 key = SENSITIVITY[c].score
-                score = {m: [np.mean(results[c, g, m, s][key][-base.final_window:])
-                             for s in seeds] for m in runs.METHODS}
+                score = {m: [runs.final_score(results[c, g, m, s], base, key) for s in seeds]
+                         for m in runs.METHODS}
                 cells[g][c] = stats.study_cell(score["scotil"], score["smmotil"], base, rng)
         n_cells, by_chance = stats.mark_holm(cells, 1.0 - base.confidence)
         study = {"choices": {c: SENSITIVITY[c].means for c in choices}, "seeds": seeds,
                  "config": sweep.canonical(dataclasses.asdict(base)), "cells": cells,
                  "n_cells": n_cells, "confidence": base.confidence,
                  "expected_by_chance": by_chance,
-                 "code": sweep.code_digests(runs.code_files("smmotil")),
-                 "computed_runs": computed, "seconds": time.perf_counter() - start}
-        sweep.write_json(study, (sw.results_dir, sw.figures_dir), "sensitivity.json")
-        figures.plot_sensitivity(study, sw.figures_dir)
+                 "code": sweep.code_digests(runs.code_files("smmotil"))}
+        sw.write(study, "sensitivity.json", figures.plot_sensitivity, computed, start)
     return study
 
 
@@ -178,20 +172,17 @@ def targets_runs_per_seed(settings):
     return (len(settings) + 1) * len(runs.METHODS)
 
 
-def run_targets(settings=tuple(experts.SETTINGS), seeds=10, episodes=None, executor=None,
-                workers=None, results_dir=RESULTS_DIR / "full", figures_dir=None,
-                config=None, expert_sets=None, progress=print):
+def run_targets(settings=tuple(experts.SETTINGS), sweep_args=None):
     """Where each imitating agent ends: per panel, the mixture–barycenter distance; per run,
     the final agent's greedy states (saved with the run) to the mixture and to the
     barycenter; per method, the mean and bootstrap interval of d(bary) − d(mix) over seeds
     and the nearness verdict. Then the ablation: cartpole-mass without its degenerate
-    expert, both methods, and its Figure 3 verdict. Saved runs are reused (the runs of the
-    full reproduction, by default). Writes ``targets.json`` and ``targets.png``."""
+    expert, both methods, and its Figure 3 verdict. `sweep_args` is a prepare.Sweep (None:
+    Sweep(), 10 seeds); saved runs are reused (the runs of the full reproduction, by
+    default). Writes ``targets.json`` and ``targets.png``."""
     settings = sweep.check_names("settings", settings, experts.SETTINGS)
-    args = Sweep(seeds=seeds, episodes=episodes, executor=executor, workers=workers,
-                 results_dir=results_dir, figures_dir=figures_dir, config=config,
-                 expert_sets=expert_sets, progress=progress)
-    with prepared(settings, args, runs_per_seed=targets_runs_per_seed(settings)) as sw:
+    with prepare.prepared(settings, sweep_args,
+                          runs_per_seed=targets_runs_per_seed(settings)) as sw:
         seeds, config, expert_sets = sw.seeds, sw.config, sw.expert_sets
         start = time.perf_counter()
         panels = dict(expert_sets)
@@ -231,17 +222,14 @@ def run_targets(settings=tuple(experts.SETTINGS), seeds=10, episodes=None, execu
                                               config.bootstrap_samples, config.confidence, rng)
             test["verdict"] = _nearness_verdict(test)
             entry["smmotil_minus_scotil_bary_minus_mix"] = test
-            final = {m: [np.mean(results[name, m, s]["return"][-config.final_window:])
-                         for s in seeds] for m in runs.METHODS}
+            final = {m: [runs.final_score(results[name, m, s], config) for s in seeds]
+                     for m in runs.METHODS}
             score = stats.bootstrap_difference(final["smmotil"], final["scotil"],
                                                config.bootstrap_samples, config.confidence, rng)
             score["verdict"] = stats.claim_verdict(score)
             entry["final_score_smmotil_minus_scotil"] = score
             out["panels"][name] = entry
-        out["computed_runs"] = computed
-        out["seconds"] = time.perf_counter() - start
-        sweep.write_json(out, (sw.results_dir, sw.figures_dir), "targets.json")
-        figures.plot_targets(out, sw.figures_dir)
+        sw.write(out, "targets.json", figures.plot_targets, computed, start)
     return out
 
 
@@ -271,7 +259,7 @@ ANIMATED = ("pendulum-length", "cartpole-length")
 """The panels whose experts and trained agents are animated."""
 
 
-def make_animations(figures_dir=FIGURES_DIR, settings=ANIMATED, seed=0, config=None,
+def make_animations(figures_dir=prepare.FIGURES_DIR, settings=ANIMATED, seed=0, config=None,
                     progress=print, expert_sets=None):
     """GIFs of the five experts of each panel, of a trained SCOTIL and SMMOTIL agent, and of
     one expert beside the two imitators.

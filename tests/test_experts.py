@@ -238,3 +238,27 @@ def test_ensure_experts_trains_on_a_pool_of_the_workers_asked_and_saves_nothing_
 def test_the_expert_functions_refuse_bad_arguments_naming_them_and_the_value(call, error, shown):
     with pytest.raises(error, match=shown):
         call()
+
+
+def _fake_expert(env_name, params, config):
+    """A 'trained' expert without training: CartPole's fail, Pendulum's play 3 zero states."""
+    if env_name == "CartPole":
+        raise ArithmeticError("no expert")
+    return np.zeros((3, 3)), {"params": params, "eval_return_mean": -1.0, "demo_length": 3,
+                              "seconds": 2.0}
+
+
+def test_ensure_experts_saves_each_set_once_its_experts_are_trained_and_names_a_failure(
+        tmp_path, monkeypatch):
+    monkeypatch.setattr(experts, "train_expert", _fake_expert)
+    lines = []
+    with concurrent.futures.ThreadPoolExecutor(2) as ex:
+        with pytest.raises(RuntimeError, match=r"expert trainings failed.*cartpole-mass.*no expert"):
+            experts.ensure_experts(["pendulum-mass", "cartpole-mass"], executor=ex,
+                                   data_dir=tmp_path, progress=lines.append)
+    assert [p.name for p in tmp_path.iterdir()] == ["experts_pendulum-mass.npz"]
+    saved = experts.load_experts("pendulum-mass", tmp_path)
+    assert [m["params"] for m in saved.meta] == list(experts.expert_params("pendulum-mass"))
+    assert sorted(x for x in lines if x.startswith("expert ")) == sorted(
+        f"expert pendulum-mass {p}: eval return -1.0, demo length 3"
+        for p in experts.expert_params("pendulum-mass"))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import smmotil
-from experiment import experts, figure3, figures, regime, runs, sweep
+from experiment import experts, figure3, figures, prepare, regime, runs, stats, sweep
 
 TINY = runs.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200,
                              scotil_exact_pool=True)
@@ -36,7 +36,7 @@ class CountingExecutor(concurrent.futures.ThreadPoolExecutor):
 @pytest.fixture
 def no_plot(monkeypatch):
     calls = []
-    monkeypatch.setattr(regime, "plot_regime", lambda study, folder: calls.append(folder))
+    monkeypatch.setattr(figures, "plot_regime", lambda study, folder: calls.append(folder))
     return calls
 
 
@@ -106,21 +106,41 @@ def test_spread_experts_are_trained_with_the_stated_parameters_and_cached(tmp_pa
         regime.load_spread_experts("pendulum-length", 2, tmp_path)
 
 
+def test_spread_experts_share_table_1s_cache_and_name_their_spread_and_time(tmp_path,
+                                                                           monkeypatch):
+    def train(env_name, params, config):  # a 'trained' expert: 3 zero states, no training
+        return np.zeros((3, 3)), {"params": params, "eval_return_mean": -1.0, "demo_length": 3,
+                                  "seconds": 2.0}
+    monkeypatch.setattr(experts, "train_expert", train)
+    lines = []
+    with concurrent.futures.ThreadPoolExecutor(2) as ex:
+        sets = regime.ensure_spread_experts(["pendulum-length"], [4, 2], ex, data_dir=tmp_path,
+                                            progress=lines.append)
+    assert list(sets) == [("pendulum-length", 2), ("pendulum-length", 4)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "experts_pendulum-length-spread2.npz", "experts_pendulum-length-spread4.npz"]
+    assert regime.load_spread_experts("pendulum-length", 4, tmp_path).digest() == sets[
+        "pendulum-length", 4].digest()
+    assert sorted(x for x in lines if x.startswith("expert ")) == sorted(
+        f"expert pendulum-length spread {s} {p}: eval return -1.0, demo length 3, 2 s"
+        for s in (2, 4) for p in regime.spread_params("pendulum-length", s))
+
+
 # --- the study ----------------------------------------------------------------------------
 @pytest.mark.slow
 def test_the_study_reuses_figure_3s_runs_and_reloads_to_the_same_numbers(tmp_path, no_plot,
                                                                           monkeypatch):
     monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: None)
     monkeypatch.setattr(regime, "PICTURED", "pendulum-length-cut8")
-    figure3.run_experiment(["pendulum-length"], [*runs.METHODS, *regime.SCALE], 2,
-                           executor=CountingExecutor(), results_dir=tmp_path, config=TINY,
-                           expert_sets=SETS, progress=quiet)
+    figure3.run_experiment(["pendulum-length"], [*runs.METHODS, *regime.SCALE], prepare.Sweep(
+        2, executor=CountingExecutor(), results_dir=tmp_path, config=TINY, expert_sets=SETS,
+        progress=quiet))
     outs = []
     for _ in range(2):
         with CountingExecutor() as ex:
-            outs.append(regime.run_regime(CELLS, 2, executor=ex, results_dir=tmp_path,
-                                          config=TINY, expert_sets=SETS, spread_sets=SPREAD,
-                                          progress=quiet))
+            outs.append(regime.run_regime(CELLS, prepare.Sweep(
+                2, executor=ex, results_dir=tmp_path, config=TINY, expert_sets=SETS,
+                progress=quiet), SPREAD))
         outs[-1]["submitted"] = sorted(ex.submitted)
     first, again = outs
     assert first["submitted"] == sorted((g, m, s) for m in runs.METHODS for s in (0, 1)
@@ -145,7 +165,7 @@ def test_the_study_reuses_figure_3s_runs_and_reloads_to_the_same_numbers(tmp_pat
     pic = first["picture"]      # the pictured cell: both targets, every seed's final agent
     assert pic["cell"] == "pendulum-length-cut8" and len(pic["barycenter"]) == 200
     assert len(pic["mixture"]) == 200 and np.shape(pic["agents"]["smmotil"]) == (2, 200, 2)
-    assert len(regime.plot_picture(first).axes[0].collections) == 4
+    assert len(figures.plot_picture(first).axes[0].collections) == 4
 
 
 def test_a_crashed_run_is_named_and_nothing_is_written(tmp_path, no_plot, monkeypatch):
@@ -157,8 +177,9 @@ def test_a_crashed_run_is_named_and_nothing_is_written(tmp_path, no_plot, monkey
     monkeypatch.setattr(runs, "run", crash)
     with concurrent.futures.ThreadPoolExecutor(1) as ex:
         with pytest.raises(RuntimeError, match=r"cut8', 'smmotil', 1\).*ArithmeticError"):
-            regime.run_regime(CELLS[:2], 2, executor=ex, results_dir=tmp_path, config=TINY,
-                              expert_sets=SETS, progress=quiet)
+            regime.run_regime(CELLS[:2], prepare.Sweep(2, executor=ex, results_dir=tmp_path,
+                                                       config=TINY, expert_sets=SETS,
+                                                       progress=quiet))
     assert not list(tmp_path.glob("*.json")) and no_plot == []
 
 
@@ -170,10 +191,38 @@ def test_a_crashed_run_is_named_and_nothing_is_written(tmp_path, no_plot, monkey
 def test_run_regime_checks_its_arguments_before_any_run(tmp_path, monkeypatch, kwargs, error,
                                                         shown):
     monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
-    args = {"cells": CELLS, "seeds": 2, "results_dir": tmp_path, "config": TINY,
-            "expert_sets": SETS, "spread_sets": SPREAD, "progress": quiet, **kwargs}
+    args = {"cells": CELLS, "spread_sets": SPREAD}
+    fields = {"seeds": 2, "results_dir": tmp_path, "config": TINY, "expert_sets": SETS,
+              "progress": quiet}
+    for name, value in kwargs.items():
+        (args if name in args else fields)[name] = value
     with pytest.raises(error, match=shown):
-        regime.run_regime(**args)
+        regime.run_regime(**args, sweep_args=prepare.Sweep(**fields))
+
+
+def test_the_maps_holm_correction_spans_every_cell_of_the_map(tmp_path, no_plot, monkeypatch):
+    # each cell's SMMOTIL − SCOTIL is set by its demonstrations: one clear, one weaker, one
+    # none; the weaker is significant alone but not among three, so Holm per cell would fail
+    effect = {300: 50.0, 248: 3.0, 200: 0.0}           # total demonstration states per cell
+
+    def run_task(spec, demonstrations=None):
+        n, seed = spec["episodes"], spec["seed"]
+        gap = effect[len(np.concatenate(demonstrations))] if spec["method"] == "smmotil" else 0
+        states = np.zeros((4, 3)) + seed
+        return {"return": np.full(n, 10.0 * seed % 7 + gap), "length": np.ones(n, dtype=np.int64),
+                "imitation_return": np.zeros(n), "greedy_states": states,
+                "greedy_lengths": np.array([4, 0, 0]), "seconds": np.array(0.0)}
+    monkeypatch.setattr(runs, "run_task", run_task)
+    config = dataclasses.replace(TINY, confidence=0.9)
+    with CountingExecutor() as ex:
+        study = regime.run_regime(CELLS, prepare.Sweep(4, executor=ex, results_dir=tmp_path,
+                                                       config=config, expert_sets=SETS,
+                                                       progress=quiet), SPREAD)
+    scores = [cell["score"] for cell in study["cells"].values()]
+    p_values = [t["p_value"] for t in scores]
+    assert [t["holm_significant"] for t in scores] == stats.holm(p_values, 0.1)
+    assert stats.holm(p_values, 0.1) != [stats.holm([p], 0.1)[0] for p in p_values]
+    assert (study["n_cells"], study["expected_by_chance"]) == (3, pytest.approx(0.3))
 
 
 @pytest.mark.slow
@@ -183,14 +232,14 @@ def test_the_map_draws_one_point_per_cell_in_each_row(tmp_path):
                       "separation": 0.1 * (i + 1), "score": t, "nearness": t}
              for i, c in enumerate(regime.CELLS)}
     scale = {"true_reward": 150.0, "random": 50.0}
-    fig = regime.plot_regime({"cells": cells, "scale": {"Pendulum": scale, "CartPole": scale}},
+    fig = figures.plot_regime({"cells": cells, "scale": {"Pendulum": scale, "CartPole": scale}},
                              tmp_path)
     top, bottom = fig.axes[:2]
     assert top.get_xscale() == "log" and len(top.containers) == len(bottom.containers) == 15
     for c, up, down in zip(regime.CELLS, top.containers, bottom.containers):
         point = up.lines[0]     # the score over |true-reward DQN − random| = 100, per knob
         assert (point.get_xdata()[0], point.get_ydata()[0]) == (cells[c.name]["separation"], 0.01)
-        assert point.get_marker() == regime.MARKERS[c.knob] and down.lines[0].get_ydata()[0] == 1
+        assert point.get_marker() == figures.KNOB_MARKERS[c.knob] and down.lines[0].get_ydata()[0] == 1
     assert (tmp_path / "regime.png").stat().st_size > 0
 
 

@@ -1,4 +1,4 @@
-"""Tests of experiment/runs.py and figure3.py: what each run reads (its key) and computes, one
+"""Tests of experiment/runs.py, figure3.py and prepare.py: what each run reads (its key) and computes, one
 run, the sweep of Figure 3 (saved, summarised, reused, recomputed, crashed), the checks."""
 
 import concurrent.futures
@@ -15,7 +15,7 @@ import pytest
 import dqn_numpy as dq
 import envs
 import smmotil
-from experiment import experts, figure3, figures, runs, sweep
+from experiment import experts, figure3, figures, prepare, runs, sweep
 
 
 TINY = runs.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
@@ -53,9 +53,9 @@ def sweep_of(folder, executor="threads", methods=("scotil", "smmotil", "random")
     if executor == "threads":
         with CountingExecutor() as ex:
             return sweep_of(folder, ex, methods, config, seeds, progress, expert_sets)
-    return figure3.run_experiment(["pendulum-length"], list(methods), seeds, executor=executor,
-                                  results_dir=folder, config=config, expert_sets=expert_sets,
-                                  progress=progress)
+    return figure3.run_experiment(["pendulum-length"], list(methods), prepare.Sweep(
+        seeds, executor=executor, results_dir=folder, config=config, expert_sets=expert_sets,
+        progress=progress))
 
 
 def raises_naming(error, name, shown):
@@ -67,9 +67,10 @@ def raises_naming(error, name, shown):
 def test_a_tiny_experiment_saves_every_run_and_summarises_smmotil_minus_scotil(tmp_path, plots):
     learning = dataclasses.replace(TINY, dqn=dq.DQNConfig(learning_starts=20, batch_size=8))
     with CountingExecutor() as ex:  # learning from the first episode: the two methods differ
-        summary = figure3.run_experiment(["pendulum-length"], ["scotil", "smmotil", "random"], 2,
-                                         executor=ex, results_dir=tmp_path, figures_dir=tmp_path / "f",
-                                         config=learning, expert_sets=SETS, progress=quiet)
+        summary = figure3.run_experiment(["pendulum-length"], ["scotil", "smmotil", "random"],
+                                         prepare.Sweep(2, executor=ex, results_dir=tmp_path,
+                                                       figures_dir=tmp_path / "f", config=learning,
+                                                       expert_sets=SETS, progress=quiet))
     expected = sorted([("pendulum-length", m, s) for m in runs.METHODS for s in (0, 1)]
                       + [("Pendulum", "random", s) for s in (0, 1)])
     assert sorted(ex.submitted) == expected
@@ -385,10 +386,14 @@ def test_run_experiment_refuses_bad_arguments_before_any_run(tmp_path, monkeypat
                                                              error, shown):
     monkeypatch.setattr(experts, "ensure_experts", lambda *a, **k: pytest.fail("experts before checks"))
     monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
-    args = {"settings": ["pendulum-length"], "methods": ["scotil" if name == "expert_sets" else "random"],
-            "seeds": 1, "results_dir": tmp_path, "config": TINY, "progress": quiet, name: value}
+    args = {"settings": ["pendulum-length"], "methods": ["scotil" if name == "expert_sets" else "random"]}
+    fields = {"seeds": 1, "results_dir": tmp_path, "config": TINY, "progress": quiet}
+    if name in args:
+        args[name] = value
+    else:
+        fields[name] = value
     with raises_naming(error, name, shown):
-        figure3.run_experiment(**args)
+        figure3.run_experiment(**args, sweep_args=prepare.Sweep(**fields))
     assert not list(tmp_path.glob("*.npz")) and not (tmp_path / "summary.json").exists()
 
 
@@ -396,21 +401,47 @@ def test_run_experiment_refuses_bad_arguments_before_any_run(tmp_path, monkeypat
     (None, 5, None, (5, 5, 5)), (None, 400, None, (400, 30, 10)), (None, None, 7, (300, 7, 10)),
     (None, 20, 8, (20, 8, 10)), (runs.ExperimentConfig(final_window=40), 50, None, (50, 40, 10)),
     (TINY, 1, None, "final_window"), (None, 20, 21, "final_window"),  # chosen longer: refused
+    (None, 20, 30, "final_window"),  # chosen, even at the default's value
     (runs.ExperimentConfig(moving_window=25), 20, None, "moving_window"),
 ])
 def test_a_sweeps_default_windows_shorten_to_a_short_run_and_chosen_ones_do_not(
         config, episodes, final_window, windows):
     if isinstance(windows, str):
         with pytest.raises(ValueError, match=rf"^{windows} must be <= episodes"):
-            figure3.sweep_config(config, episodes, final_window)
+            prepare.sweep_config(config, episodes, final_window)
         return
-    got = figure3.sweep_config(config, episodes, final_window)
+    got = prepare.sweep_config(config, episodes, final_window)
     assert (got.episodes, got.final_window, got.moving_window) == windows
 
 
+@pytest.mark.parametrize("episodes", [1, 5, 10, 29, 30, 31, 300])
+def test_a_config_of_few_episodes_shortens_its_default_windows_as_a_sweep_does(episodes):
+    config = runs.ExperimentConfig(episodes=episodes)
+    assert (config.final_window, config.moving_window) == (min(30, episodes), min(10, episodes))
+    assert config == prepare.sweep_config(None, episodes) == prepare.sweep_config(
+        runs.ExperimentConfig(episodes=400), episodes)
+    with raises_naming(ValueError, "final_window", f"got {episodes + 31}"):  # chosen: refused
+        runs.ExperimentConfig(episodes=episodes, final_window=episodes + 31)
+
+
+def test_a_runs_final_score_is_the_mean_of_its_last_final_window_episodes():
+    history = {"return": np.arange(10.0), "imitation_return": np.arange(10.0) ** 2}
+    config = runs.ExperimentConfig(episodes=10, final_window=3)
+    assert runs.final_score(history, config) == 8.0                  # mean of 7, 8, 9
+    assert runs.final_score(history, config, "imitation_return") == (49 + 64 + 81) / 3
+    assert runs.final_note(config)(history) == "final return 8.0"
+
+
+@pytest.mark.parametrize("value", [{"seeds": 1}, 3, figure3])
+def test_run_experiment_takes_its_sweep_as_a_prepare_sweep_alone(tmp_path, monkeypatch, value):
+    monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
+    with raises_naming(TypeError, "sweep_args", type(value).__name__):
+        figure3.run_experiment(["pendulum-length"], ["random"], value)
+
+
 def test_run_experiment_with_few_episodes_and_the_default_config_shortens_its_windows(tmp_path):
-    summary = figure3.run_experiment(["pendulum-length"], ["random"], 1, episodes=5,
-                                     results_dir=tmp_path, progress=quiet, workers=1)
+    summary = figure3.run_experiment(["pendulum-length"], ["random"], prepare.Sweep(
+        1, episodes=5, results_dir=tmp_path, progress=quiet, workers=1))
     assert [summary["config"][k] for k in ("episodes", "final_window", "moving_window")] == [5] * 3
 
 

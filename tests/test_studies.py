@@ -11,7 +11,7 @@ import pytest
 import dqn_numpy as dq
 import envs
 import smmotil
-from experiment import experts, figure3, figures, runs, stats, studies, sweep
+from experiment import experts, figure3, figures, prepare, runs, stats, studies, sweep
 
 TINY = runs.ExperimentConfig(episodes=3, final_window=2, moving_window=2, bootstrap_samples=200)
 SETS = {"pendulum-length": experts.random_expert_set("pendulum-length", steps=60)}
@@ -93,9 +93,9 @@ def test_a_tiny_sensitivity_study_runs_each_distinct_run_once_and_resumes(tmp_pa
 
     def study():
         with CountingExecutor() as ex:
-            return ex, studies.run_sensitivity(["pendulum-length"], CHOICES, 2, executor=ex,
-                                               results_dir=tmp_path, config=config,
-                                               expert_sets=SETS, progress=quiet)
+            return ex, studies.run_sensitivity(["pendulum-length"], CHOICES, prepare.Sweep(
+                2, executor=ex, results_dir=tmp_path, config=config, expert_sets=SETS,
+                progress=quiet))
     ex, first = study()
     # 2 methods x 2 seeds for default and beta=5; full tuple: SMMOTIL's; imitation reward: none
     assert len(ex.submitted) == 10
@@ -116,8 +116,9 @@ def test_each_cell_reads_its_choices_runs_and_holm_corrects_the_table(tmp_path, 
     sets = {**SETS, "cartpole-length": experts.random_expert_set("cartpole-length", steps=200)}
     config = dataclasses.replace(TINY, episodes=4, scotil_exact_pool=True, confidence=0.9)
     study = studies.run_sensitivity(list(sets), ["default", "imitation reward", "Pendulum-v1"],
-                                    2, executor=CountingExecutor(), results_dir=tmp_path,
-                                    config=config, expert_sets=sets, progress=quiet)
+                                    prepare.Sweep(2, executor=CountingExecutor(),
+                                                  results_dir=tmp_path, config=config,
+                                                  expert_sets=sets, progress=quiet))
     cells = study["cells"]
     assert {g: list(c) for g, c in cells.items()} == {  # Pendulum-v1 has no CartPole cell
         "pendulum-length": ["default", "imitation reward", "Pendulum-v1"],
@@ -149,22 +150,25 @@ def test_each_cell_reads_its_choices_runs_and_holm_corrects_the_table(tmp_path, 
 ])
 def test_run_sensitivity_checks_its_arguments_first(tmp_path, monkeypatch, kwargs, error, shown):
     monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
-    args = {"settings": ["pendulum-length"], "choices": ["default"], "seeds": 2,
-            "results_dir": tmp_path, "config": TINY, "expert_sets": SETS, "progress": quiet,
-            **kwargs}
+    args = {"settings": ["pendulum-length"], "choices": ["default"]}
+    fields = {"seeds": 2, "results_dir": tmp_path, "config": TINY, "expert_sets": SETS,
+              "progress": quiet}
+    for name, value in kwargs.items():
+        (args if name in args else fields)[name] = value
     with pytest.raises(error, match=shown):
-        studies.run_sensitivity(**args)
+        studies.run_sensitivity(**args, sweep_args=prepare.Sweep(**fields))
 
 
 # --- targets: distances to the experts' mixture and barycenter ----------------------------
 @pytest.mark.parametrize("study, runs_counted", [
-    (lambda **k: studies.run_sensitivity(["pendulum-length"], ["default"], **k), "20,000,000"),
-    (lambda **k: studies.run_targets(["pendulum-length"], **k), "40,000,000")])   # + ablation
+    (lambda sw: studies.run_sensitivity(["pendulum-length"], ["default"], sw), "20,000,000"),
+    (lambda sw: studies.run_targets(["pendulum-length"], sw), "40,000,000")])   # + ablation
 def test_a_study_refuses_more_runs_than_memory_holds_counting_its_own_runs(
         study, runs_counted, tmp_path, monkeypatch):
     monkeypatch.setattr(sweep, "run_tasks", lambda *a, **k: pytest.fail("runs before checks"))
     with pytest.raises(ValueError, match=rf"\bseeds\b.*: {runs_counted} runs .*memory"):
-        study(seeds=10**7, results_dir=tmp_path, config=TINY, expert_sets=SETS, progress=quiet)
+        study(prepare.Sweep(10**7, results_dir=tmp_path, config=TINY, expert_sets=SETS,
+                            progress=quiet))
     assert not list(tmp_path.iterdir())                     # before any folder or lock
 
 
@@ -215,8 +219,9 @@ def test_the_nearness_verdict_says_whose_agents_end_relatively_nearer_the_baryce
                 "imitation_return": np.zeros(n), "greedy_states": states,
                 "greedy_lengths": np.array([len(states), 0, 0]), "seconds": np.array(0.0)}
     monkeypatch.setattr(runs, "run_task", run_task)
-    out = studies.run_targets(["pendulum-length"], 3, executor=CountingExecutor(),
-                              results_dir=tmp_path, config=TINY, expert_sets=sets, progress=quiet)
+    out = studies.run_targets(["pendulum-length"], prepare.Sweep(
+        3, executor=CountingExecutor(), results_dir=tmp_path, config=TINY, expert_sets=sets,
+        progress=quiet))
     entry = out["panels"]["pendulum-length"]
     for m, where in (("smmotil", smmotil_at), ("scotil", scotil_at)):
         r = entry["runs"][m]  # at its target, and d(bary) − d(mix) per run, then their mean
@@ -231,11 +236,13 @@ def test_a_tiny_targets_study_reuses_the_figure_3_runs(tmp_path, no_plots, monke
     monkeypatch.setattr(studies, "TARGET_DRAWS", 1)
     monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: None)
     config = dataclasses.replace(TINY, episodes=2, final_window=2)
-    figure3.run_experiment(["pendulum-length"], list(runs.METHODS), 2, executor=CountingExecutor(),
-                           results_dir=tmp_path, config=config, expert_sets=SETS, progress=quiet)
+    figure3.run_experiment(["pendulum-length"], list(runs.METHODS), prepare.Sweep(
+        2, executor=CountingExecutor(), results_dir=tmp_path, config=config, expert_sets=SETS,
+        progress=quiet))
     with CountingExecutor() as ex:
-        out = studies.run_targets(["pendulum-length"], 2, executor=ex, results_dir=tmp_path,
-                                  config=config, expert_sets=SETS, progress=quiet)
+        out = studies.run_targets(["pendulum-length"], prepare.Sweep(
+            2, executor=ex, results_dir=tmp_path, config=config, expert_sets=SETS,
+            progress=quiet))
     assert ex.submitted == []
     entry = out["panels"]["pendulum-length"]
     assert entry["experts"] == 5 and set(entry["runs"]) == set(runs.METHODS)
@@ -255,9 +262,9 @@ def test_the_ablation_leaves_out_exactly_the_0_001_kg_expert(tmp_path, no_plots,
     outs = []
     for _ in range(2):  # the second time from the saved runs: the same numbers
         with CountingExecutor() as ex:
-            outs.append(studies.run_targets(["cartpole-mass"], 2, executor=ex,
-                                            results_dir=tmp_path, config=config,
-                                            expert_sets=sets, progress=quiet))
+            outs.append(studies.run_targets(["cartpole-mass"], prepare.Sweep(
+                2, executor=ex, results_dir=tmp_path, config=config, expert_sets=sets,
+                progress=quiet)))
     assert list(outs[0]["panels"]) == ["cartpole-mass", "cartpole-mass-4experts"]
     assert json.dumps(outs[0]) == json.dumps({**outs[1], "computed_runs": 8,
                                               "seconds": outs[0]["seconds"]})
@@ -283,13 +290,12 @@ def test_a_crashed_run_is_named_and_no_study_is_written(study, tmp_path, no_plot
         return real(spec, *demonstrations)
     real = runs.run
     monkeypatch.setattr(runs, "run", crash)
-    call = {"sensitivity": lambda **k: studies.run_sensitivity(["pendulum-length"], ["default"],
-                                                               2, **k),
-            "targets": lambda **k: studies.run_targets(["pendulum-length"], 2, **k)}[study]
+    call = {"sensitivity": lambda sw: studies.run_sensitivity(["pendulum-length"], ["default"], sw),
+            "targets": lambda sw: studies.run_targets(["pendulum-length"], sw)}[study]
     with concurrent.futures.ThreadPoolExecutor(1) as ex:
         with pytest.raises(RuntimeError, match=r"smmotil', 1\).*ArithmeticError\('no reward"):
-            call(executor=ex, results_dir=tmp_path, config=TINY, expert_sets=SETS,
-                 progress=quiet)
+            call(prepare.Sweep(2, executor=ex, results_dir=tmp_path, config=TINY,
+                               expert_sets=SETS, progress=quiet))
     assert not list(tmp_path.glob("*.json")) and no_plots == []
 
 
