@@ -18,27 +18,33 @@ References: [1] I. Sebag, S. Cohen, M. P. Deisenroth, On Combining Expert Demons
 Imitation Learning via Optimal Transport, arXiv:2307.10810.
 """
 
-import os
-import signal
-import sys
+if __name__ == "__main__":  # the first statement: a stop from here on gives one line
+    # `_signal` is the builtin module under `signal`, already loaded by Python's start-up,
+    # so this import runs no code; `import signal` would first load enum, functools and
+    # collections (10-25 ms) with no handler yet. Until `main` installs the sweep's
+    # handlers, this one ends the command while the modules below load.
+    import _signal
 
-if __name__ == "__main__":  # a stop while the modules below load: one line, no traceback
     def _stop_while_starting(signum, frame):
-        os.write(2, f"interrupted ({signal.Signals(signum).name}) while starting; nothing "
-                    f"was written\n".encode())
+        import os  # loaded by Python's start-up too
+
+        name = "SIGINT" if signum == _signal.SIGINT else "SIGTERM"
+        os.write(2, f"interrupted ({name}) while starting; nothing was written\n".encode())
         os._exit(128 + signum)
 
-    for _signal in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(_signal, _stop_while_starting)
+    _signal.signal(_signal.SIGINT, _stop_while_starting)
+    _signal.signal(_signal.SIGTERM, _stop_while_starting)
 
 import argparse
 import contextlib
 import hashlib
 import json
+import os
+import sys
 import time
 from pathlib import Path
 
-from experiment import experts, figure3, regime, runs, stats, studies, sweep
+from experiment import experts, figure3, prepare, regime, runs, stats, studies, sweep
 
 QUICK = {"seeds": 3, "episodes": 100}
 """`--quick`: the reduced sweep for a first look and for CI."""
@@ -66,7 +72,7 @@ RUNS_PER_SEED = {
     "regime": lambda settings, kinds: regime.runs_per_seed(regime.cells_for(settings)),
     "animations": lambda settings, kinds: len(settings) * len(runs.METHODS),  # seeds: 1
 }
-"""How many runs a job holds per seed, for figure3.check_size (at most)."""
+"""How many runs a job holds per seed, for prepare.check_size (at most)."""
 
 
 def folder(text):
@@ -161,16 +167,16 @@ def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=N
     full = default and job != "quick"
     if results_dir is None:
         if default:
-            results_dir = figure3.RESULTS_DIR / ("full" if full else "quick")
+            results_dir = prepare.RESULTS_DIR / ("full" if full else "quick")
         else:
             job_key = "figure3" if job in ("quick", "targets", "regime") else job  # Figure 3's runs
             key = [job_key, seeds, episodes, list(settings), list(kinds)]
             if chosen_window(window, episodes) is not None:
                 key.append(window)
             key = json.dumps(key)
-            results_dir = figure3.RESULTS_DIR / f"custom-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
+            results_dir = prepare.RESULTS_DIR / f"custom-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
     if figures_dir is None:
-        figures_dir = figure3.FIGURES_DIR if full else results_dir
+        figures_dir = prepare.FIGURES_DIR if full else results_dir
     return Path(results_dir), Path(figures_dir)
 
 
@@ -218,15 +224,16 @@ def _run(args, job):
     workers = sweep.check_int("--workers", args.workers, 1)
     if args.final_window is not None:
         sweep.check_int("--final-window", args.final_window, 1)
-    config = figure3.sweep_config(None, episodes, args.final_window)  # the library's rule
+    config = prepare.sweep_config(None, episodes, args.final_window)  # the library's rule
     settings = sweep.check_names("--settings", args.settings, experts.SETTINGS)
     if job == "animations" and settings == list(experts.SETTINGS):
         settings = list(studies.ANIMATED)
     kinds = (sweep.check_names("--choices", args.choices, studies.SENSITIVITY)
              if job == "sensitivity" else sweep.check_names("--methods", args.methods, runs.RUN_KINDS))
     if job in RUNS_PER_SEED:  # every check before the disk is touched
-        figure3.check_size(RUNS_PER_SEED[job](settings, kinds), 1 if job == "animations" else seeds,
-                           config, "--seeds and --episodes")
+        prepare.check_size(RUNS_PER_SEED[job](settings, kinds), 1 if job == "animations" else seeds,
+                           config,  # the options that set its size:
+                           "--episodes" if job == "animations" else "--seeds and --episodes")
     results_dir, figures_dir = paths(job, seeds, episodes, settings, kinds, args.results_dir,
                                      args.figures_dir, args.final_window)
     writes = {"--results-dir": results_dir, "--figures-dir": figures_dir}
@@ -249,23 +256,23 @@ def _run(args, job):
             print(stats.format_experts(expert_sets))
             print(f"done in {time.perf_counter() - start:.0f}s")
             return 0
-        common = {"results_dir": results_dir, "figures_dir": figures_dir, "config": config,
-                  "expert_sets": expert_sets, "workers": workers}
+        plan = prepare.Sweep(seeds=seeds, workers=workers, results_dir=results_dir,
+                             figures_dir=figures_dir, config=config, expert_sets=expert_sets)
         if job == "animations":
             studies.make_animations(figures_dir, settings, config=config, expert_sets=expert_sets)
             print(f"done in {time.perf_counter() - start:.0f}s; animations: {figures_dir}")
             return 0
         if job == "sensitivity":
-            result = studies.run_sensitivity(settings, kinds, seeds, **common)
+            result = studies.run_sensitivity(settings, kinds, plan)
             table, name = stats.format_sensitivity(result), "sensitivity.json"
         elif job == "targets":
-            result = studies.run_targets(settings, seeds, **common)
+            result = studies.run_targets(settings, plan)
             table, name = studies.format_targets(result), "targets.json"
         elif job == "regime":
-            result = regime.run_regime(regime.cells_for(settings), seeds, **common)
+            result = regime.run_regime(regime.cells_for(settings), plan)
             table, name = regime.format_regime(result), "regime.json"
         else:
-            result = figure3.run_experiment(settings, kinds, seeds, **common)
+            result = figure3.run_experiment(settings, kinds, plan)
             table, name = stats.format_verdict(result), "summary.json"
     print(table)
     print(f"done in {time.perf_counter() - start:.0f}s; summary: {results_dir / name}; "

@@ -64,11 +64,12 @@ def check_size(runs_per_seed, seeds, config, names="seeds and episodes"):
     the summary's bootstrap (BOOTSTRAP_BYTES per resample and seed). ValueError naming
     `names` otherwise."""
     n_runs = runs_per_seed * seeds
-    needed = (n_runs * (RUN_BYTES + EPISODE_BYTES * config.episodes)
-              + BOOTSTRAP_BYTES * config.bootstrap_samples * seeds)
-    sweep.check_fits(names, needed, f"{n_runs:,} runs of {config.episodes:,} episodes "
-                     f"(about {RUN_BYTES // 1024} KiB + {EPISODE_BYTES} bytes per episode "
-                     f"each, all held until the summary)")
+    sweep.check_fits(names, {
+        f"{n_runs:,} runs of {config.episodes:,} episodes (about {RUN_BYTES // 1024} KiB + "
+        f"{EPISODE_BYTES} bytes per episode each, all held until the summary)":
+            n_runs * (RUN_BYTES + EPISODE_BYTES * config.episodes),
+        f"the summary's bootstrap ({BOOTSTRAP_BYTES} bytes per resample and seed)":
+            BOOTSTRAP_BYTES * config.bootstrap_samples * seeds})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -27,6 +27,7 @@ import logging
 import multiprocessing
 import numbers
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -41,8 +42,11 @@ import numpy as np
 # Files and digests
 # ---------------------------------------------------------------------------------------
 TMP_SUFFIX = ".sweep-tmp"
-"""Suffix of atomic_write's temporary files, named ``.<file>.<random>.sweep-tmp``: the only
-files this code ever removes from a user's folder (`lock`, after a killed sweep)."""
+"""Suffix of atomic_write's temporary files, named ``.<file>.<random>.sweep-tmp`` (a GIF's
+``.<file>.<random>.sweep-tmp.gif``): the only files this code ever removes from a user's
+folder (`lock`, after a killed sweep), and only names of exactly that form (TMP_NAME)."""
+TMP_NAME = re.compile(r"\..+\.[a-z0-9_]{8}" + re.escape(TMP_SUFFIX) + r"(\.gif)?")
+"""The names tempfile.mkstemp gives those files (its random part: 8 of ``a-z0-9_``)."""
 
 
 class SaveFailed(RuntimeError):
@@ -207,20 +211,38 @@ def _saved_by_name(results_dir):
     return {name: [p for _, p in sorted(files, reverse=True)] for name, files in found.items()}
 
 
+def _leaves(value, prefix=""):
+    """{dotted key: value} of a nested spec dict, e.g. {"seed": 0.0, "dqn.lr": 0.001}."""
+    if not isinstance(value, dict) or not value:
+        return {prefix: value}
+    return {k: v for key, sub in value.items()
+            for k, v in _leaves(sub, f"{prefix}.{key}" if prefix else key).items()}
+
+
 def _why_stale(older, task):
-    """When a task's file is missing: the source files whose code changed since the most
-    recent of `older` (its name's saved files, newest first) with the same spec was saved
-    (e.g. "smmotil.py changed"), or None."""
-    for old in older:
+    """When a task's file is missing: what differs from the saved run of its name that would
+    otherwise be reused, the nearest of `older` (fewest inputs that differ, then fewest
+    source files, then the newest): the files whose code differs, and the inputs that
+    differ too if any (e.g. "dqn_numpy.py changed; inputs changed: dqn.lr", after an
+    edit of a default). None when no saved run is of that name or only inputs differ."""
+    spec = _leaves(canonical(task.spec))
+    nearest = None
+    for age, old in enumerate(older):  # newest first
         try:
             with np.load(old, allow_pickle=False) as f:
                 saved = json.loads(str(f["meta"]))
-        except Exception:
+            code, inputs = saved["code"], _leaves(saved["spec"])
+            changed = sorted(k for k in task.code if code.get(k) != task.code[k])
+        except Exception:  # a damaged file names nothing
             continue
-        if saved.get("spec") == canonical(task.spec) and isinstance(saved.get("code"), dict):
-            changed = sorted(k for k in task.code if saved["code"].get(k) != task.code[k])
-            return ", ".join(changed) + " changed" if changed else None
-    return None
+        differ = sorted(k for k in spec.keys() | inputs.keys() if spec.get(k) != inputs.get(k))
+        if nearest is None or (len(differ), len(changed), age) < nearest[0]:
+            nearest = (len(differ), len(changed), age), changed, differ
+    if nearest is None or not nearest[1]:
+        return None
+    _, changed, differ = nearest
+    return ", ".join(changed) + " changed" + (f"; inputs changed: {', '.join(differ)}"
+                                              if differ else "")
 
 
 def run_tasks(tasks, results_dir, executor=None, workers=None, progress=print, score=None):
@@ -446,8 +468,9 @@ def lock(folder, progress=print):
             os.pwrite(fd, str(os.getpid()).encode(), 0)
         except OSError as err:
             raise SaveFailed(path, err) from None
-        for tmp in Path(folder).glob(f".*{TMP_SUFFIX}*"):  # left by a killed sweep (a GIF's: .gif)
-            tmp.unlink()
+        for entry in os.scandir(folder):  # left by a killed sweep; not a folder or a link
+            if TMP_NAME.fullmatch(entry.name) and entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
         _HELD.add(path)
         try:
             yield
@@ -571,13 +594,19 @@ def memory_bytes():
         return None
 
 
-def check_fits(names, needed, what):
+def check_fits(names, needed, what=None):
     """Refuse, before any work, what needs more than this machine's memory: ValueError
-    naming `names` (the arguments that set the size), `what` needs `needed` bytes."""
-    have = memory_bytes()
-    if have is not None and needed > have:
-        raise ValueError(f"{names}: {what} would need about {needed / 2**30:,.3g} GiB of "
-                         f"memory, more than this machine's {have / 2**30:,.3g} GiB; lower "
+    naming `names` (the arguments that set the size) and every term of the estimate.
+    `needed`: {what a term is for: its bytes}, or bytes for the one term `what`."""
+    def gib(n):  # three digits, or whole GiB: 0.25, 36.6, 3,660
+        return f"{n / 2**30:,.3g}" if n < 1000 * 2**30 else f"{n / 2**30:,.0f}"
+
+    terms = needed if isinstance(needed, dict) else {what: needed}
+    total, have = sum(terms.values()), memory_bytes()
+    if have is not None and total > have:
+        parts = f" ({' + '.join(gib(n) for n in terms.values())} GiB)" if len(terms) > 1 else ""
+        raise ValueError(f"{names}: {' and '.join(terms)} would need about {gib(total)} GiB "
+                         f"of memory{parts}, more than this machine's {gib(have)} GiB; lower "
                          f"{names}")
 
 

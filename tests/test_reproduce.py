@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 import reproduce
-from experiment import experts, figure3, figures, runs, stats, studies, sweep
+from experiment import experts, figure3, figures, prepare, runs, stats, studies, sweep
 
 
 REPO = Path(__file__).resolve().parent.parent
@@ -58,6 +58,9 @@ def usage_error(argv, capsys):
     (["--results-dir", ""], r"--results-dir: must name a folder, got ''"),  # not the working dir
     (["--figures-dir", ""], r"--figures-dir: must name a folder, got ''"),
     (["--seeds", "1", "--seeds", "2"], r"--seeds is given 2 times"),
+    (["--seeds=1", "--seeds", "2"], r"--seeds is given 2 times"),  # the --option=value form
+    (["--regime", "--episodes=5", "--episodes=6"], r"--episodes is given 2 times"),
+    (["--regime", "--settings=pendulum-mass", "--settings", "cartpole-mass"], r"--settings is given 2"),
     (["--settings", "pendulum-mass", "--settings", "pendulum-mass"], r"--settings is given 2"),
     (["--settings", "pendulum-mass", "pendulum-mass"], r"--settings\b.*'pendulum-mass', 'pend"),
     (["--sensitivity", "--choices", "K=5", "K=5"], r"--choices\b.*'K=5', 'K=5'"),
@@ -67,11 +70,14 @@ def usage_error(argv, capsys):
     (["--seeds", "1000000"], r"--seeds and --episodes: 24,000,000 runs .* memory"),
     (["--sensitivity", "--seeds", "10000000"], r"--seeds and --episodes: 720,000,000 runs"),
     (["--regime", "--seeds", "10000000"], r"--seeds and --episodes: 340,000,000 runs"),
+    (["--animations", "--episodes", "10000000000"], r"error: --episodes: .* lower --episodes\n"),
+    (["--settings", "pendulum-length", "--methods", "random", "--seeds", "10000000"],  # each term
+     r"10,000,000 runs of 300 .* and the summary's bootstrap .* GiB of memory \([\d.,]+ \+ [\d.,]+ GiB\)"),
 ])
 def test_a_bad_option_is_a_usage_error_naming_the_option_and_the_value_before_any_file(
         argv, named, capsys, no_experts, tmp_path, monkeypatch):
-    monkeypatch.setattr(figure3, "RESULTS_DIR", tmp_path / "results")
-    monkeypatch.setattr(figure3, "FIGURES_DIR", tmp_path / "figures")
+    monkeypatch.setattr(prepare, "RESULTS_DIR", tmp_path / "results")
+    monkeypatch.setattr(prepare, "FIGURES_DIR", tmp_path / "figures")
     assert re.search(named, usage_error(argv, capsys))
     assert not list(tmp_path.iterdir())  # no folder made, no lock taken
 
@@ -82,17 +88,24 @@ def test_a_bad_option_is_a_usage_error_naming_the_option_and_the_value_before_an
     (["--sensitivity", "--methods", "scotil"], "--methods", "--sensitivity"),
     (["--targets", "--methods", "scotil"], "--methods", "--targets"),
     (["--targets", "--choices", "K=5"], "--choices", "--targets"),
+    (["--regime", "--methods", "scotil"], "--methods", "--regime"),
+    (["--regime", "--choices", "K=5"], "--choices", "--regime"),
+    (["--regime", "--choices=K=5"], "--choices", "--regime"),  # the --option=value form
+    (["--animations", "--seeds=2"], "--seeds", "--animations"),
+    (["--sensitivity", "--methods=scotil"], "--methods", "--sensitivity"),
+    (["--experts-only", "--episodes=5"], "--episodes", "--experts-only"),
     *[(["--animations", option, value], option, "--animations") for option, value in [
         ("--seeds", "2"), ("--final-window", "5"), ("--methods", "scotil"),
         ("--choices", "K=5"), ("--results-dir", "r")]],
     *[(["--experts-only", option, *value], option, "--experts-only") for option, value in [
         ("--seeds", ["2"]), ("--episodes", ["5"]), ("--final-window", ["5"]),
         ("--methods", ["scotil"]), ("--choices", ["K=5"]), ("--figures-dir", ["f"]),
-        ("--quick", []), ("--sensitivity", []), ("--targets", []), ("--animations", [])]],
+        ("--quick", []), ("--sensitivity", []), ("--targets", []), ("--regime", []),
+        ("--animations", [])]],
 ])
 def test_an_option_the_job_does_not_read_is_refused_naming_the_option_and_the_job(
         argv, option, job, capsys, no_experts, tmp_path, monkeypatch):
-    monkeypatch.setattr(figure3, "RESULTS_DIR", tmp_path)
+    monkeypatch.setattr(prepare, "RESULTS_DIR", tmp_path)
     err = usage_error(argv, capsys)
     assert f"{option} is not read by {job}" in err and not list(tmp_path.iterdir()), err
 
@@ -157,6 +170,10 @@ def test_each_job_receives_what_its_options_say(argv, job, args, windows, loaded
     if job is None:
         return
     name, got, kwargs = jobs[-1]
+    if job != "make_animations":  # a study's one prepare.Sweep: its seeds after the others
+        *got, plan = got
+        kwargs = {f.name: getattr(plan, f.name) for f in dataclasses.fields(plan)}
+        got = (*got, kwargs["seeds"])
     assert kwargs["config"] == dataclasses.replace(runs.ExperimentConfig(), **dict(zip(
         ("episodes", "final_window", "moving_window"), windows)))
     assert kwargs["expert_sets"] == ("EXPERT SETS" if loaded else None) and str(figs) in printed
@@ -168,7 +185,7 @@ def test_each_job_receives_what_its_options_say(argv, job, args, windows, loaded
 
 
 def test_only_the_full_default_jobs_write_the_committed_figures():
-    results, figs, paths = figure3.RESULTS_DIR, figure3.FIGURES_DIR, reproduce.paths
+    results, figs, paths = prepare.RESULTS_DIR, prepare.FIGURES_DIR, reproduce.paths
     everything, cells = (EVERY, list(runs.RUN_KINDS)), (EVERY, list(studies.SENSITIVITY))
     assert paths("figure3", 10, 300, *everything) == paths("targets", 10, 300, *everything) == (
         results / "full", figs) == paths("sensitivity", 6, 300, *cells)
@@ -193,8 +210,8 @@ def test_a_small_run_writes_its_own_folder_and_leaves_the_committed_figures_alon
         tmp_path, monkeypatch, capsys):
     plots = []
     monkeypatch.setattr(figures, "plot_figure3", lambda summary, folder: plots.append(folder))
-    monkeypatch.setattr(figure3, "RESULTS_DIR", tmp_path / "results")
-    monkeypatch.setattr(figure3, "FIGURES_DIR", tmp_path / "figures")
+    monkeypatch.setattr(prepare, "RESULTS_DIR", tmp_path / "results")
+    monkeypatch.setattr(prepare, "FIGURES_DIR", tmp_path / "figures")
     assert reproduce.main(TINY_JOB) == 0
     (custom,) = (tmp_path / "results").iterdir()
     assert not (tmp_path / "figures").exists() and plots == [custom]
@@ -225,7 +242,7 @@ def test_a_busy_results_or_figures_dir_is_refused_naming_its_holder_before_exper
 def test_a_folder_where_a_file_goes_stops_the_sweep_with_one_line_and_keeps_the_saved_runs(
         tmp_path, capsys, blocked):
     argv = [*TINY_JOB[:5], "2", *TINY_JOB[6:], "--results-dir", str(tmp_path)]  # 2 seeds
-    config = figure3.sweep_config(None, 3)
+    config = prepare.sweep_config(None, 3)
     runs_of = [sweep.result_file(tmp_path, runs.make_task("Pendulum", "random", s, config))
                for s in (0, 1)]
     path = runs_of[1] if blocked == "run" else tmp_path / blocked
@@ -348,6 +365,14 @@ def test_a_rerun_redoes_only_the_runs_whose_code_changed_and_names_the_file(tmp_
                                                                        'print(f"finished in ')))
     assert "finished in" in out and "2 runs: 2 already saved, 0 to compute" in out  # in no run's key
     assert again == edited
+    out, reverted = sweep_once(("smmotil.py", lambda text: text.split("\n_cost_to_reward = ")[0]))
+    assert "2 runs: 2 already saved, 0 to compute" in out and reverted == first
+    out, _ = sweep_once(("dqn_numpy.py", lambda text: text.replace("gamma: float = 0.99",
+                                                                   "gamma: float = 0.98", 1)))
+    reasons = sorted(line for line in out.splitlines() if line.startswith("recomputing"))
+    assert reasons == ["recomputing Pendulum__random__seed000: dqn_numpy.py changed",
+                       "recomputing pendulum-length__scotil__seed000: dqn_numpy.py changed; "
+                       "inputs changed: dqn.gamma"], out  # random plays with no DQNConfig
 
 
 def group_members(pgid):
@@ -505,6 +530,52 @@ def test_a_signal_from_the_scripts_first_statement_on_exits_with_one_line_under_
     time.sleep(delay)
     proc.send_signal(signum)
     assert_one_line(*stopped(proc), signum)
+
+
+def reached_the_script(err):
+    """Whether the signal reached `python -X importtime reproduce.py` once the script ran:
+    a module import ended after `site`'s (the last import of Python's own start-up), and
+    Python did not report losing the signal while it looked at the script's path."""
+    names = [line.rsplit("|", 1)[1].strip() for line in err.splitlines()
+             if line.startswith("import time:")]
+    return ("site" in names and names.index("site") < len(names) - 1
+            and "Failed checking if argv[0] is an import path entry" not in err)
+
+
+@LINUX
+@pytest.mark.slow
+@pytest.mark.parametrize("load", [0, 3])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_at_any_instant_after_pythons_start_up_exits_with_one_line(
+        copy, tmp_path, signum, load):
+    # a grid of delays after Python's start-up has imported `site`, 1 ms apart while the
+    # script's first imports run; a signal that still came before the script's first
+    # statement (while Python compiles it) is out of its reach, and is not judged
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(load)]
+    outcomes = []
+    try:
+        for delay in [ms / 1000 for ms in [*range(0, 30), *range(30, 301, 15)]]:
+            proc = subprocess.Popen([sys.executable, "-X", "importtime", *command(copy, tmp_path,
+                                     *TINY_JOB)[1:]], env=env_of(copy), start_new_session=True,
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            lines = [proc.stderr.readline()]
+            while lines[-1] and not lines[-1].rstrip().endswith("| site"):
+                lines.append(proc.stderr.readline())
+            time.sleep(delay)
+            proc.send_signal(signum)
+            code, err = stopped(proc)
+            outcomes.append((delay, code, "".join(lines) + err))
+    finally:
+        for proc in busy:
+            proc.kill()
+            proc.wait()
+    judged = [(delay, code, "".join(line for line in err.splitlines(keepends=True)
+                                    if not line.startswith("import time:")))
+              for delay, code, err in outcomes if reached_the_script(err)]
+    for delay, code, err in judged:
+        assert "Traceback" not in err and code == 128 + signum, (delay, code, err)
+        assert_one_line(code, err, signum)
+    assert sum("while starting" in err for _, _, err in judged) >= 10  # the grid met the imports
 
 
 @LINUX

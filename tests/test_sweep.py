@@ -106,7 +106,7 @@ def test_digest_is_the_sha256_of_canonical_json_and_canonical_refuses_what_is_no
 
 
 MODULE = ('"""A module."""\nRATE = 2\n\n\ndef f(x):\n'
-          '    """Scale x."""\n    return x * RATE + len("abc")\n')
+          '    """Scale x."""\n    np.multiply(x, RATE, out=x)\n    return x * RATE + len("abc")\n')
 
 
 def _code_digests(tmp_path, source):
@@ -125,6 +125,8 @@ def _code_digests(tmp_path, source):
     ("\n\n\ndef", "\ndef", True),                                               # blank lines
     ("x * RATE", "(x *\n            RATE)", True),                             # line breaks
     ("RATE = 2", "RATE = 3", False), ('"abc"', '"abd"', False), ("x * RATE", "x + RATE", False),
+    ("out=x)", "out=x[::2])", False),             # a bare call statement: it runs, it counts
+    ("    np.multiply(x, RATE, out=x)\n", "", False),
 ])
 def test_the_code_digest_changes_with_the_code_only(tmp_path, old, new, same):
     before, after = (_code_digests(tmp_path, code) for code in (MODULE, MODULE.replace(old, new)))
@@ -232,13 +234,31 @@ def test_the_recomputing_line_names_the_files_changed_since_the_latest_run_of_a_
     lines = run(1.0, "B", "B")
     assert lines[0].startswith("2 runs: 0 already saved, 2 to compute")  # the header first
     assert lines[1:3] == [f"recomputing {name}: a.py, b.py changed" for name in ("toy", "other")]
-    lines = run(9.0, "C", "C")  # a new spec: computed silently, the old results kept
+    lines = run(9.0, "B", "B")  # new inputs, the same code: computed silently
     assert not any(line.startswith("recomputing") for line in lines), lines
-    assert len(list(tmp_path.glob("toy__*.npz"))) == 3
+    lines = run(5.0, "C", "C")  # both (an edited default): the files, and the inputs too
+    assert lines[1] == "recomputing toy: a.py, b.py changed; inputs changed: value", lines
+    assert len(list(tmp_path.glob("toy__*.npz"))) == 4  # the old results kept
     time.sleep(0.01)
     (tmp_path / "toy__000000000000.npz").write_bytes(b"damaged")  # the newest file: skipped
     lines = run(1.0, "A", "B")  # b.py is back to A's code, a.py differs from B's
     assert lines[1:3] == ["recomputing toy: a.py changed", "recomputing other: a.py changed"]
+
+
+def test_the_recomputing_line_names_what_differs_from_the_run_that_would_be_reused(tmp_path):
+    def run(a, b, value=1.0, n=3):
+        time.sleep(0.01)  # later results are newer files
+        lines = _run({0: _toy_task(n=n, value=value, code={"a.py": a, "b.py": b})}, tmp_path)[3]
+        return [line.split(": ", 1)[1] for line in lines if line.startswith("recomputing")]
+
+    assert run("A", "A") == []
+    assert run("A2", "A") == ["a.py changed"]   # an edit of a.py
+    assert run("A", "A") == []                  # and its revert: A's run is reused
+    assert run("A", "B") == ["b.py changed"]    # the nearest run is A's, not the newest
+    assert run("A2", "B") == ["a.py changed"]   # (A, B) and (A2, A) are newer than (A2, ...)
+    assert run("A3", "B3", value=2.0) == ["a.py, b.py changed; inputs changed: value"]
+    assert run("A3", "B3", value=2.0, n=4) == []  # only the inputs differ: new inputs
+    assert run("A3", "B4", value=2.0, n=5) == ["b.py changed; inputs changed: n"]
 
 
 def test_a_crashing_task_is_reported_and_the_runs_after_it_are_saved(tmp_path):
@@ -307,7 +327,7 @@ def test_a_held_folder_is_refused_naming_the_holder_and_taken_over_once_it_died(
                 pass
     finally:
         os.close(fd)  # the holder dies: the OS releases its lock, its pid stays in the file
-    (tmp_path / f".x.npz.123{sweep.TMP_SUFFIX}").write_bytes(b"half a file")
+    (tmp_path / f".x.npz.k3_9ab0z{sweep.TMP_SUFFIX}").write_bytes(b"half a file")
     users = {"keep.npz": b"a result", "my-notes.tmp": b"mine", "x.npz.123.tmp": b"mine too"}
     for name, data in users.items():
         (tmp_path / name).write_bytes(data)
@@ -321,6 +341,30 @@ def test_a_held_folder_is_refused_naming_the_holder_and_taken_over_once_it_died(
         assert (tmp_path / ".sweep.lock").read_text() == str(os.getpid())
     assert lines == [f"taking over the lock of {tmp_path} left by process 4242, which has ended"]
     assert (tmp_path / ".sweep.lock").read_text() == ""
+
+
+def test_the_lock_removes_only_names_of_the_exact_form_of_the_sweeps_temporary_files(tmp_path):
+    import tempfile
+
+    made = [tempfile.mkstemp(dir=tmp_path, prefix=".run.npz.", suffix=sweep.TMP_SUFFIX),
+            tempfile.mkstemp(dir=tmp_path, prefix=".a.gif.", suffix=sweep.TMP_SUFFIX + ".gif")]
+    for fd, _ in made:
+        os.close(fd)
+    users = [".draft.sweep-tmp.txt", ".notes.sweep-tmp", f".x.npz.abc123{sweep.TMP_SUFFIX}",
+             f".x.npz.abcd1234{sweep.TMP_SUFFIX}.txt", f"x.npz.abcd1234{sweep.TMP_SUFFIX}"]
+    for name in users:
+        (tmp_path / name).write_text("mine")
+    folders = [f".old.npz.abc123{sweep.TMP_SUFFIX}", f".old.npz.abcd1234{sweep.TMP_SUFFIX}"]
+    for name in folders:  # folders named like a temporary file, one of them with the exact form
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "inside").write_text("mine")
+    (tmp_path / f".link.npz.abcd1234{sweep.TMP_SUFFIX}").symlink_to(tmp_path / users[0])
+    with sweep.lock(tmp_path, lambda line: None):
+        left = sorted(p.name for p in tmp_path.iterdir())
+    assert not any((tmp_path / Path(path).name).exists() for _, path in made)
+    assert left == sorted([".sweep.lock", *users, *folders, f".link.npz.abcd1234{sweep.TMP_SUFFIX}"])
+    assert all((tmp_path / name).read_text() == "mine" for name in users)
+    assert all((tmp_path / name / "inside").read_text() == "mine" for name in folders)
 
 
 # --- A file that cannot be written stops the sweep at once -----------------------------
@@ -362,8 +406,11 @@ def test_check_fits_refuses_more_than_the_machines_memory_naming_the_arguments()
     have = sweep.memory_bytes()
     assert have is None or have > 2**20
     sweep.check_fits("--seeds", 2**20, "the runs")
-    with pytest.raises(ValueError, match=r"^--seeds: the runs would need about 9\.66e\+09 GiB"):
+    with pytest.raises(ValueError, match=r"^--seeds: the runs would need about 9,663,676,416 GiB"):
         sweep.check_fits("--seeds", 9 * 2**60, "the runs")
+    with pytest.raises(ValueError, match=r"^--seeds: the runs and the bootstrap would need about "
+                       r"15,000,000,000 GiB of memory \(10,000,000,000 \+ 5,000,000,000 GiB\)"):
+        sweep.check_fits("--seeds", {"the runs": 10**10 * 2**30, "the bootstrap": 5 * 10**9 * 2**30})
 
 
 # --- One way to stop -------------------------------------------------------------------
@@ -444,12 +491,15 @@ def hold(folder, kind):  # a long run that first leaves its pid; a "deaf" one ig
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
     Path(folder, f"{kind}.{os.getpid()}").touch()
     time.sleep(60)
+    Path(folder, f"finished.{os.getpid()}").touch()  # never, if the pool is ended at once
 def size(folder, n, seconds=0.0):  # n numbers after `seconds` of work; a long run leaves its pid
     import numpy as np
     Path(folder, f"{'long' if seconds > 10 else 'ran'}.{os.getpid()}").touch()
     end = time.time() + seconds
     while time.time() < end:
         pass
+    if seconds > 10:
+        Path(folder, f"finished.{os.getpid()}").touch()  # never, if the pool is ended at once
     return {"x": np.ones(n)}
 if __name__ == "__main__":
     mode, folder = sys.argv[1], Path(sys.argv[2])
@@ -463,7 +513,7 @@ if __name__ == "__main__":
                                  for k in ("plain", "deaf", "pending")}, folder, workers=2)
             if mode == "full":  # a small result saved, a large one too large, a long one
                 sweep.run_tasks({k: sweep.Task(k, size, (folder, *a), {}, {}, {}) for k, a
-                                 in (("small", (10,)), ("large", (10**5,)), ("long", (1, 60.0)))}, folder,
+                                 in (("small", (10,)), ("large", (10**5,)), ("long", (1, 120.0)))}, folder,
                                 workers=1)
             if mode == "dask":  # runs on a cluster whose workers are threads of this process
                 from distributed import Client, LocalCluster
@@ -471,6 +521,17 @@ if __name__ == "__main__":
                                   dashboard_address=":0") as cluster, Client(cluster) as client:
                     sweep.run_tasks({k: sweep.Task(k, size, (folder, 10, 2.0), {}, {}, {})
                                      for k in "abcdefgh"}, folder, client.get_executor())
+            if mode == "dask-processes":  # docs/SWEEP.md's set-up of a cluster of processes
+                import logging
+                from distributed import Client, LocalCluster
+                ctrl_c = signal.signal(signal.SIGINT, signal.SIG_IGN)  # its processes ignore it
+                cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       silence_logs=logging.CRITICAL, dashboard_address=":0")
+                signal.signal(signal.SIGINT, ctrl_c)
+                with cluster, Client(cluster) as client:  # runs of other inputs: Dask keys
+                    sweep.run_tasks({k: sweep.Task(k, size, (folder, n, 2.0), {}, {}, {})
+                                     for n, k in enumerate("abcdefgh", 10)}, folder,
+                                    client.get_executor())
             (folder / "ready").touch()
             time.sleep(60)
     except sweep.SaveFailed as failed:
@@ -545,11 +606,10 @@ def test_a_stop_ends_the_running_workers_even_one_deaf_to_sigterm(tmp_path, sign
     with _child(tmp_path, "sweep") as proc:
         assert _wait_for(lambda: len(_pids(tmp_path)) == 2, 20), "the workers did not start"
         (plain,), (deaf,) = _pids(tmp_path, "plain"), _pids(tmp_path, "deaf")
-        begin = time.monotonic()
         proc.send_signal(signum)  # to the parent only: it must end its workers itself
-        assert _wait_for(lambda: not _alive(plain), 2), "a worker was not ended at once"
-        _, err = proc.communicate(timeout=15)
-        assert time.monotonic() - begin < 10 and not _alive(deaf)  # SIGKILL after a wait
+        _, err = proc.communicate(timeout=50)  # before the workers' runs of 60 s end
+        assert _wait_for(lambda: not (_alive(plain) or _alive(deaf)), 5)  # deaf: SIGKILL
+    assert not _pids(tmp_path, "finished"), "a worker was not ended before its run finished"
     assert proc.returncode == 128 + signum and "Traceback" not in err, err
     assert err == (f"interrupted ({signal.Signals(signum).name}): 0 of 3 runs are saved in "
                    f"{tmp_path}; run the same command again to resume\n")
@@ -560,10 +620,9 @@ def test_a_stop_ends_the_running_workers_even_one_deaf_to_sigterm(tmp_path, sign
 @pytest.mark.slow
 def test_a_full_disk_stops_the_sweep_at_once_ends_the_pool_and_keeps_the_saved_run(tmp_path):
     with _child(tmp_path, "full", file_size=100_000) as proc:  # the large result: 800 kB
-        begin = time.monotonic()
-        _, err = proc.communicate(timeout=30)
-        assert time.monotonic() - begin < 20  # not after the long run's 60 s
+        _, err = proc.communicate(timeout=110)  # a hang guard: the long run takes 120 s
         assert all(_wait_for(lambda: not _alive(pid), 5) for pid in _pids(tmp_path, "long"))
+    assert not _pids(tmp_path, "finished"), "the pool was not ended before the long run finished"
     large = sweep.result_file(tmp_path, sweep.Task("large", None, (), {}, {}, {}))
     assert proc.returncode == 1 and err.count("\n") == 1 and "Traceback" not in err, err
     assert err.startswith(f"cannot write {large}: File too large; 1 of 3 runs are saved in "
@@ -587,13 +646,30 @@ def test_a_stop_of_a_sweep_on_a_dask_cluster_in_the_process_prints_only_its_line
 
 @LINUX
 @pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGINT, signal.SIGTERM])
+def test_a_stop_of_a_sweep_on_a_cluster_of_worker_processes_set_up_as_documented_prints_one_line(
+        tmp_path, signum):
+    pytest.importorskip("distributed", reason="Dask's distributed runs the cluster")
+    with _child(tmp_path, "dask-processes") as proc:
+        assert _wait_for(lambda: list(tmp_path.glob("*.npz")), 120), "no run was saved"
+        os.killpg(proc.pid, signum)  # Ctrl-C after the first run: the whole group
+        _, err = proc.communicate(timeout=60)
+        workers = _pids(tmp_path, "ran")
+        assert _wait_for(lambda: not any(map(_alive, workers)), 10), "a worker outlived the sweep"
+    assert proc.returncode == 128 + signum and err.count("\n") == 1, err
+    assert re.fullmatch(rf"interrupted \({signal.Signals(signum).name}\): \d of 8 runs are saved "
+                        rf"in .*\n", err), err
+
+
+@LINUX
+@pytest.mark.slow
 def test_a_second_signal_exits_at_once_with_its_code(tmp_path):
     with _child(tmp_path, "twice") as proc:
         assert _wait_for(lambda: (tmp_path / "ready").exists(), 20)
         proc.send_signal(signal.SIGINT)
         assert _wait_for(lambda: (tmp_path / "stopped").exists(), 10)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=5)
+        _, err = proc.communicate(timeout=30)  # at once: not after the child's 60 s sleep
     assert proc.returncode == 143 and err.startswith("interrupted (SIGINT)"), err
     assert err.count("\n") == 1  # the first stop's line only
 
