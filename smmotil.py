@@ -4,10 +4,10 @@ Paper map, in file order (equation -> function)
     Eq. (1)   directions, Monte Carlo SW2²         sample_directions, sliced_w2_squared
     Eq. (2)   1D W2² per atom, any sizes/weights   w2_1d_costs
     Eq. (5)   SCOTIL per-state cost                sliced_w2_costs
-    Sec. 3.1  concatenate and subsample            concatenate_and_subsample
+    Sec. 3.1  concatenate and subsample            concatenate_and_subsample (λ_p ∝ T_p or 1/P)
     Eq. (3)   1D multi-marginal MW²                barycentric_cost, mw2_1d_costs, multimarginal_cost
     Eq. (4)   sliced multi-marginal SMW²           sliced_mw2_squared
-    Eq. (6)   SMMOTIL per-state cost               sliced_mw2_costs
+    Eq. (6)   SMMOTIL per-state cost               sliced_mw2_costs, length_weights (λ_p ∝ T_p)
     Sec. 3.2  barycenter identity                  barycenter_w2_costs
     Sec. 3.3  cost -> reward, states, reward_fn    cost_to_reward, Standardizer, imitation_reward_fn
 Notation: θ (K, d) unit directions (K slices, paper 50); agent states s_1..s_n; expert p has T_p states
@@ -40,6 +40,8 @@ STD_FLOOR = 1e-6
 """Smallest std Standardizer divides by; a coordinate at the floor is constant over all experts."""
 MAX_ABS = 1e150
 """Largest accepted |value| (states: max |entry|·√d), so squared projected gaps stay finite."""
+PAPER_WEIGHTS = {"scotil": "length", "smmotil": "equal"}
+"""Each method's expert weights in the paper: concatenating weighs by length, Eq. (6) gives each 1/P."""
 _CHUNK = 2**20
 """Values per chunk of directions (directions × measures × atoms): bounds the memory used."""
 
@@ -49,19 +51,16 @@ def sample_directions(K, d, rng):
     """K directions i.i.d. uniform on the sphere S^(d−1), as (K, d) unit rows: the nodes of Eq. (1), (4).
 
     θ_k = g_k/‖g_k‖, g_k ~ N(0, I_d), is uniform by rotation invariance [4, 5]; fresh per call: unbiased.
-
     Parameters
     ----------
-    K, d : int, number of slices (paper: 50) and state dimension, both >= 1.
-    rng : what ``np.random.default_rng`` takes; a Generator advances, a seed repeats its draws.
+    K, d, rng : ints >= 1, the slices (paper: 50) and state dimension; a seed (repeats its draws) or a Generator.
     Examples
     --------
     >>> theta = sample_directions(20000, 3, np.random.default_rng(0))
     >>> print(bool(np.allclose(theta.T @ theta / 20000, np.eye(3) / 3, atol=0.01)))  # E θθᵀ = I/d
     True
     """
-    K = _check_int("K", K, 1)
-    d = _check_int("d", d, 1)
+    K, d = _check_int("K", K, 1), _check_int("d", d, 1)
     try:
         g = _generator(rng).standard_normal((K, d))  # (K, d)
         return g / np.linalg.norm(g, axis=1, keepdims=True)
@@ -73,22 +72,17 @@ def sample_directions(K, d, rng):
 def w2_1d_costs(x, y, x_weights=None, y_weights=None):
     """Per-atom share of the squared 2-Wasserstein distance between two 1D measures, batched.
 
-    For μ = Σ_i a_i δ(x_i), ν = Σ_j b_j δ(y_j) and A_i, B_j the cumulative weights of the sorted atoms,
-    the monotone (north-west-corner) plan π_(i)(j) = max(0, min(A_i, B_j) − max(A_{i−1}, B_{j−1})) is
-    optimal (in 1D sorting is optimal for every convex cost of x − y), and atom x_i gets
-    c_i = Σ_j π_ij (x_i − y_j)², so Σ_i c_i = W2²(μ, ν). Paper Eq. (2): equal sizes, uniform weights.
-
+    For μ = Σ_i a_i δ(x_i), ν = Σ_j b_j δ(y_j) and A_i, B_j the cumulative weights of the sorted atoms, the
+    monotone (north-west-corner) plan π_(i)(j) = max(0, min(A_i, B_j) − max(A_{i−1}, B_{j−1})) is optimal (in
+    1D sorting is optimal for every convex cost of x − y), and atom x_i gets c_i = Σ_j π_ij (x_i − y_j)², in
+    x's shape: Σ_i c_i = W2²(μ, ν) (POT's ``ot.emd2_1d`` [6]). Paper Eq. (2): equal sizes, uniform weights.
     Parameters
     ----------
     x, y : array_like, shapes (n,) and (m,), or (K, n) and (K, m); row k is one problem.
     x_weights, y_weights : array_like, shapes (n,) and (m,), optional; uniform if both None.
-    Returns
-    -------
-    costs : ndarray, shape of ``x``; the last-axis sum is W2² (POT's ``ot.emd2_1d`` [6]).
     Examples
     --------
-    >>> rng = np.random.default_rng(0)
-    >>> x, y = rng.normal(size=7), rng.normal(size=4)
+    >>> rng = np.random.default_rng(0); x, y = rng.normal(size=7), rng.normal(size=4)
     >>> q = (np.arange(28) + 0.5) / 28               # W2² = ∫ (F⁻¹(q) − G⁻¹(q))² dq, on 1/28 cells
     >>> ref = np.mean((np.sort(x)[(q * 7).astype(int)] - np.sort(y)[(q * 4).astype(int)]) ** 2)
     >>> print(bool(np.isclose(w2_1d_costs(x, y).sum(), ref)))
@@ -149,14 +143,12 @@ def sliced_w2_squared(agent, expert, theta):
 
     SW2²(μ, ν) ≈ (1/K) Σ_k W2²(θ_k#μ, θ_k#ν), paper Eq. (1), each W2² the sum of w2_1d_costs. POT's
     ``ot.sliced_wasserstein_distance(X, Y, projections=theta.T, p=2)`` is its square root [6].
-
     Parameters
     ----------
     agent, expert, theta : array_like, shapes (n, d), (m, d) and (K, d) (unit rows).
     Examples
     --------
-    >>> rng = np.random.default_rng(1)
-    >>> X = rng.normal(size=(25, 2)); theta = sample_directions(10, 2, rng)
+    >>> rng = np.random.default_rng(1); X = rng.normal(size=(25, 2)); theta = sample_directions(10, 2, rng)
     >>> sw2 = sliced_w2_squared(X, X + [3.0, 0.0], theta)   # a translation b: mean of <b, θ_k>²
     >>> print(bool(np.isclose(sw2, 9.0 * np.mean(theta[:, 0] ** 2))))
     True
@@ -176,18 +168,14 @@ def sliced_w2_costs(agent, expert, theta):
     (n = m: (u^k_t − v^k_(ρ))²/n, ρ the rank of u^k_t), so Σ_t c_t = sliced_w2_squared(agent, ...).
     Paper Eq. (5), corrected: the gap is squared (the paper's |·| sums to SW1, not SW2²); each term carries
     the atom mass 1/n (else the sum is n·SW2²); the matched expert index depends on k: η_{k,t}, not η_{p,t}.
-
     Parameters
     ----------
     agent, theta : array_like, shapes (n, d) (states in time order) and (K, d) (unit rows).
     expert : array_like, shape (m, d), any m (e.g. from concatenate_and_subsample).
-    Returns
-    -------
-    costs : ndarray, shape (n,), in the agent's time order; costs, not rewards (see cost_to_reward).
+    Returns costs (n,), in the agent's time order; costs, not rewards (see cost_to_reward).
     Examples
     --------
-    >>> rng = np.random.default_rng(0)
-    >>> expert = rng.normal(size=(30, 3)); theta = sample_directions(20, 3, rng)
+    >>> rng = np.random.default_rng(0); expert = rng.normal(size=(30, 3)); theta = sample_directions(20, 3, rng)
     >>> c = sliced_w2_costs(expert + [1.0, 2.0, 0.0], expert, theta)   # translation by b
     >>> print(bool(np.allclose(c, np.mean((theta @ [1.0, 2.0, 0.0]) ** 2) / 30)))  # <b, θ>²/n each
     True
@@ -199,35 +187,44 @@ def sliced_w2_costs(agent, expert, theta):
     return costs / len(theta)                                            # (1/K) Σ_k
 
 
-def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False):
+def concatenate_and_subsample(demonstrations, n_atoms, rng, replace=False, expert_weights="length"):
     """SCOTIL's expert measure (paper Sec. 3.1): pool the P trajectories, draw ``n_atoms`` rows.
 
-    The pool has Σ_p T_p atoms; rows drawn uniformly (without replacement by default) are one averaged
-    demonstration, with more variance and an upward bias than the whole pool (the exact-pool ablation).
-
+    Rows drawn uniformly (without replacement by default) are one averaged demonstration, with more variance
+    and an upward bias than the whole pool (the exact-pool ablation); each of the Σ_q T_q states is as likely,
+    so expert p weighs T_p/Σ_q T_q (by length). ``"equal"``: λ_p = 1/P, i.i.d. draws from (1/P) Σ_p μ_p (a state
+    of p has probability 1/(P·T_p)), with replacement, since without it an expert of T_p < n_atoms/P states
+    could not fill its share. With equal lengths the two coincide in law if ``replace`` (not in draws).
     Parameters
     ----------
     demonstrations : list of array_like, each of shape (T_p, d).
     n_atoms : int, atoms to draw (paper: T = 200); at most the pool size unless ``replace``.
-    rng, replace : seed or Generator; bool, default False.
-    Returns
-    -------
-    ndarray, shape (n_atoms, d), pooled states in the order drawn.
+    rng, replace, expert_weights : seed or Generator; bool, default False; {"length", "equal"} (needs replace).
+    Returns the (n_atoms, d) pooled states in the order drawn.
     Examples
     --------
     >>> demos = [np.arange(6.0).reshape(3, 2), 10 + np.arange(8.0).reshape(4, 2)]
     >>> s = concatenate_and_subsample(demos, 7, np.random.default_rng(0))
     >>> print(bool(np.array_equal(np.sort(s, axis=0), np.sort(np.concatenate(demos), axis=0))))
     True
+    >>> s = concatenate_and_subsample([np.zeros((2, 1)), np.ones((98, 1))], 10**5, 0, True, "equal")
+    >>> print(bool(abs(s.mean() - 0.5) < 0.01))   # 2 states against 98: each expert 1/2
+    True
     """
-    pool = np.concatenate(_clouds(demonstrations, "demonstrations"))  # (Σ_p T_p, d)
+    clouds = _clouds(demonstrations, "demonstrations")
+    pool = np.concatenate(clouds)  # (Σ_p T_p, d)
     n_atoms = _check_int("n_atoms", n_atoms, 1)
     rng = _generator(rng)
     replace = _check_bool("replace", replace)
+    _check_choice("expert_weights", expert_weights, ("length", "equal"))
+    if expert_weights == "equal" and not replace:
+        raise ValueError("replace must be True for expert_weights='equal' (i.i.d. draws of λ_p = 1/P), got False")
     if not replace and n_atoms > len(pool):
         raise ValueError(f"n_atoms must be <= the pooled number of states {len(pool)} when "
                          f"replace=False, got {n_atoms}: draw fewer, or pass replace=True")
-    return pool[rng.choice(len(pool), size=n_atoms, replace=replace)]
+    p = None if expert_weights == "length" else np.concatenate(  # (Σ_p T_p,) mass 1/(P·T_p) of each state
+        [np.full(len(c), 1 / (len(clouds) * len(c))) for c in clouds])
+    return pool[rng.choice(len(pool), size=n_atoms, replace=replace, p=p)]
 
 
 # ---- Eq. (3), (4), (6): multi-marginal W2 and the SMMOTIL cost ---------------------------
@@ -236,17 +233,12 @@ def barycentric_cost(points, weights):
 
     With x̄ = Σ_i λ_i x_i, c = ½ Σ_{i,j} λ_i λ_j (x_i − x_j)², a sum of convex functions of differences: in
     1D the comonotone coupling is optimal [2]. Eq. (3), corrected: λ_j, not λ_t (a typo), weighs measure j.
-
     The agent factor κ. With the agent first (λ_a = λ_0 < 1) and the experts' barycenter
     b = Σ_{p≥1} λ_p x_p/(1 − λ_a), c = κ (x_0 − b)² + Σ_{p≥1} λ_p (x_p − b)², κ = λ_a(1 − λ_a) (5/36 for
     P = 5, uniform λ): only the first term depends on the agent; κ scales it against SCOTIL's W2².
-
     Parameters
     ----------
-    points, weights : array_like, shape (..., M), one value per measure on the last axis; λ (M,).
-    Returns
-    -------
-    ndarray, shape (...), c >= 0.
+    points, weights : array_like (..., M), one value per measure on the last axis; λ (M,). Returns c >= 0, (...).
     Examples
     --------
     >>> x, lam = np.array([0.0, 1.0, 3.0]), np.array([0.2, 0.3, 0.5])
@@ -272,18 +264,14 @@ def mw2_1d_costs(measures, weights=None, part="tuple"):
     level (equal sizes T: rank l, mass 1/T). Atom i of measure 0 gets, ``part="tuple"``,
     c_i = Σ_{l∋i} w_l c(x_{0,l}, ..., x_{P,l}) (c the barycentric_cost), so Σ_i c_i = MW²;
     ``part="agent"``, the agent's term Σ_{l∋i} w_l κ (x_{0,l} − b_l)² (κ the agent factor).
-
     Parameters
     ----------
     measures : list of M >= 2 array_like, each (n_p,) or (K, n_p); row k is one problem.
     weights, part : array_like (M,), λ on the simplex, uniform if None; {"tuple", "agent"} (λ_0 < 1).
-    Returns
-    -------
-    costs : ndarray, shape of ``measures[0]``, in its given order.
+    Returns costs in the shape of ``measures[0]``, in its given order.
     Examples
     --------
-    >>> rng = np.random.default_rng(0)
-    >>> experts = [rng.normal(size=5), rng.normal(size=3)]
+    >>> rng = np.random.default_rng(0); experts = [rng.normal(size=5), rng.normal(size=3)]
     >>> rest = [mw2_1d_costs([a, *experts]).sum() - mw2_1d_costs([a, *experts], part="agent").sum()
     ...         for a in (rng.normal(size=4), rng.normal(3.0, 2.0, size=4))]
     >>> print(bool(np.isclose(rest[0], rest[1])))   # the remainder does not depend on the agent
@@ -311,7 +299,6 @@ def multimarginal_cost(measures, weights=None):
 
     MW² = ∫₀¹ c(F_0⁻¹(q), ..., F_P⁻¹(q)) dq = ½ Σ_{i,j} λ_i λ_j W2²(μ_i, μ_j), F_p⁻¹ the quantile functions.
     Paper Eq. (3), corrected: λ_j weighs measure j, every measure adds its term, 1/T per rank.
-
     Parameters
     ----------
     measures, weights : as in mw2_1d_costs.
@@ -330,7 +317,6 @@ def sliced_mw2_squared(measures, theta, weights=None):
     """Monte Carlo squared sliced multi-marginal 2-Wasserstein SMW² (a float, no square root).
 
     SMW²(μ_0..μ_P) ≈ (1/K) Σ_k MW²(θ_k#μ_0, ..., θ_k#μ_P), paper Eq. (4), each MW² a multimarginal_cost.
-
     Parameters
     ----------
     measures, theta : list of >= 2 array_like (n_p, d), any sizes; array_like (K, d), unit rows.
@@ -358,19 +344,16 @@ def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
 
     C_t = (1/K) Σ_k c^k_t, c^k_t the mw2_1d_costs of u^k_t among the projected experts; ``part="tuple"``
     sums to sliced_mw2_squared([agent, *experts], ...), ``part="agent"`` is the agent-dependent term.
-    Paper Eq. (6), corrected: (i) (1/P) Σ_{j=1..P+1} is no barycenter: the target is the experts' barycenter
-    b = Σ_{p≥1} λ_p x_p/(1 − λ_a) (the mean of all P + 1 measures, agent included, shrinks the gap by the
-    constant (P/(P + 1))²); (ii) the prefactor 1/(PK) becomes 1/K × atom mass × κ; (iii) η depends on the
-    expert and the direction; (iv) the costs sum to SMW² only for the full tuple cost, not after a reward.
-
+    Paper Eq. (6), corrected: (i) (1/P) Σ_{j=1..P+1} is no barycenter: the target is the experts' barycenter b
+    (barycentric_cost; the mean of all P + 1 measures, agent included, shrinks the gap by (P/(P + 1))²); (ii)
+    the prefactor 1/(PK) becomes 1/K × atom mass × κ; (iii) η depends on the expert and the direction; (iv)
+    the costs sum to SMW² only for the full tuple cost, not after a reward.
     Parameters
     ----------
     agent, theta : array_like, shapes (n, d) (states in time order) and (K, d) (unit rows).
     experts : list of array_like, each (T_p, d); P >= 1 trajectories of any lengths.
     weights, part : array_like (P + 1,), λ agent first, uniform if None; {"tuple", "agent"} (λ_a < 1).
-    Returns
-    -------
-    costs : ndarray, shape (n,), in the agent's time order.
+    Returns costs (n,), in the agent's time order.
     Examples
     --------
     >>> rng = np.random.default_rng(0)
@@ -390,6 +373,28 @@ def sliced_mw2_costs(agent, experts, theta, weights=None, part="tuple"):
     return costs / len(theta)                                            # (1/K) Σ_k
 
 
+def length_weights(demonstrations):
+    """SMMOTIL's λ by demonstration length, agent first: (T̄, T_1, ..., T_P)/(T̄ + Σ_p T_p), T̄ = Σ_p T_p/P.
+
+    Expert p weighs T_p, as in concatenating; the agent keeps the paper's λ_a = 1/(P + 1) (an expert of mean
+    length): κ stays, only the barycenter b = Σ_p T_p x_p/Σ_q T_q moves. Equal lengths give the equal λ bit for
+    bit (T/((P + 1)T), like 1/(P + 1), is one correctly rounded division).
+    Parameters
+    ----------
+    demonstrations : list of array_like, each (T_p, d); only the lengths are read.
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0); mus = [rng.normal(size=(T, 2)) for T in (12, 2, 30)]
+    >>> theta, lam = sample_directions(6, 2, rng), length_weights(mus[1:])
+    >>> pair = sum(lam[i] * lam[j] * sliced_w2_squared(mus[i], mus[j], theta) for i in range(3) for j in range(i))
+    >>> print(bool(np.isclose(sliced_mw2_squared(mus, theta, lam), pair)))   # ½ Σ_ij λ_i λ_j SW2²
+    True
+    """
+    T = np.array([len(c) for c in _clouds(demonstrations, "demonstrations")], dtype=np.float64)  # (P,)
+    w = np.concatenate([[T.mean()], T])  # (P + 1,) T̄, T_1..T_P
+    return w / w.sum()
+
+
 def barycenter_w2_costs(agent, experts, theta, weights=None):
     """SMMOTIL's agent cost in SCOTIL's units: per-state sliced W2² to the experts' barycenter.
 
@@ -398,19 +403,14 @@ def barycenter_w2_costs(agent, experts, theta, weights=None):
 
         MW²(θ_k#μ^a, θ_k#μ_1, ..., θ_k#μ_P) = κ W2²(θ_k#μ^a, ν̄_k) + Σ_{p≥1} λ_p W2²(θ_k#μ_p, ν̄_k)
 
-    (κ the agent factor). Only the first term depends on the agent: SMMOTIL minimises the sliced W2²
-    to the experts' barycenter (paper Sec. 3.2). Returned: that term per state over κ (W2² units).
-
+    (κ the agent factor). Only the first term depends on the agent: SMMOTIL minimises the sliced W2² to the
+    experts' barycenter (paper Sec. 3.2). Returned: that term per state over κ, (n,), summing to (1/K) Σ_k W2².
     Parameters
     ----------
     agent, experts, theta, weights : as in sliced_mw2_costs (λ_a < 1).
-    Returns
-    -------
-    costs : ndarray, shape (n,); the sum is (1/K) Σ_k W2²(θ_k#μ^a, ν̄_k).
     Examples
     --------
-    >>> rng = np.random.default_rng(0)
-    >>> agent, experts = rng.normal(size=(12, 2)), rng.normal(size=(3, 12, 2))   # 3 experts
+    >>> rng = np.random.default_rng(0); agent, experts = rng.normal(size=(12, 2)), rng.normal(size=(3, 12, 2))
     >>> theta = sample_directions(8, 2, rng)
     >>> bary = np.mean([np.sort(theta @ e.T, axis=1) for e in experts], axis=0)   # (K, T) quantiles
     >>> ref = w2_1d_costs(theta @ agent.T, bary).mean(axis=0)
@@ -429,7 +429,6 @@ def cost_to_reward(costs, n, alpha=REWARD_ALPHA, beta=REWARD_BETA, transform="ex
     n·c_t undoes the atom mass 1/n: a squared projected gap, of order ‖Δ‖²/d for a standardised gap Δ.
     ``"exp"`` lies in (0, α], PWIL-style [3] (α = β = 5 there); β = 0 is the constant-reward control. The
     paper feeds the cost itself as the reward (Eq. 5, 6), which rewards moving away from the experts.
-
     Parameters
     ----------
     costs : array_like, shape (n_states,), >= 0; the rewards have the same shape.
@@ -488,28 +487,24 @@ class Standardizer:
 
 def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=REWARD_ALPHA,
                         beta=REWARD_BETA, transform="exp", smmotil_part="agent", scotil_atoms=200,
-                        scotil_exact_pool=False):
+                        scotil_exact_pool=False, expert_weights=None):
     """The episode-end reward function of SCOTIL or SMMOTIL (paper Sec. 3.3).
 
     States are standardised (Standardizer); SCOTIL's expert measure is drawn once, here, from ``rng``
-    (concatenate_and_subsample, or the whole pool). Each call draws K fresh directions from its own
-    ``rng`` (unbiased Monte Carlo) and applies cost_to_reward: owning no random state, reward_fn depends
-    on the states and that ``rng`` only. SMMOTIL's costs are in SCOTIL's W2² units (over κ):
-    ``smmotil_part="agent"`` is barycenter_w2_costs, ``"tuple"`` adds the experts' spread. A coordinate
-    constant in every expert (std <= STD_FLOOR) is left out of the cost (its agent value earns nothing),
-    with a UserWarning: the experts show no spread to measure a gap against, and the floored std would
-    turn an agent 0.01 off into a reward of exactly 0.
-
+    (concatenate_and_subsample, or the whole pool). Each call draws K fresh directions from its own ``rng``
+    (unbiased Monte Carlo) and applies cost_to_reward: owning no random state, reward_fn depends on the
+    states and that ``rng`` only. SMMOTIL's costs are in SCOTIL's W2² units (over κ): ``smmotil_part="agent"``
+    is barycenter_w2_costs, ``"tuple"`` adds the experts' spread. A coordinate constant in every expert (std
+    <= STD_FLOOR) is left out with a UserWarning: no spread to measure a gap against (see Standardizer).
     Parameters
     ----------
-    method : {"scotil", "smmotil"}
-    demonstrations : list of array_like, each (T_p, d); the P expert state trajectories.
+    method, demonstrations : {"scotil", "smmotil"}; list of array_like, each (T_p, d), the P experts' states.
     rng : seed or Generator, for SCOTIL's subsample only.
     n_directions : int, K (paper: 50); alpha, beta, transform: as in cost_to_reward.
     smmotil_part, scotil_atoms, scotil_exact_pool : {"agent", "tuple"}; int (paper: T = 200); bool.
-    Returns
-    -------
-    reward_fn : callable, ``reward_fn(next_observations (n, d), rng) -> rewards (n,)``, time order.
+    expert_weights : {"length", "equal"}, or None for each method's PAPER_WEIGHTS; SCOTIL: that of
+        concatenate_and_subsample (with replacement if "equal"); SMMOTIL: λ = length_weights or 1/(P + 1).
+    Returns reward_fn, ``reward_fn(next_observations (n, d), rng) -> rewards (n,)``, in time order.
     Examples
     --------
     >>> demos = [np.random.default_rng(p).normal(size=(200, 4)) for p in range(5)]
@@ -524,8 +519,12 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
     _check_choice("smmotil_part", smmotil_part, ("agent", "tuple"))
     _check_int("scotil_atoms", scotil_atoms, 1)
     _check_bool("scotil_exact_pool", scotil_exact_pool)
+    by = PAPER_WEIGHTS[method] if expert_weights is None else expert_weights
+    _check_choice("expert_weights", by, ("length", "equal"))
+    if method == "scotil" and scotil_exact_pool and by == "equal":  # the exact pool weighs by length
+        raise ValueError("scotil_exact_pool must be False for expert_weights='equal' (a subsample), got True")
     demos = _clouds(demonstrations, "demonstrations")
-    if method == "scotil" and not scotil_exact_pool and scotil_atoms > sum(map(len, demos)):
+    if method == "scotil" and not scotil_exact_pool and by == "length" and scotil_atoms > sum(map(len, demos)):
         raise ValueError(f"scotil_atoms must be <= the {sum(map(len, demos))} pooled expert states, "
                          f"got {scotil_atoms}: draw fewer, or set scotil_exact_pool=True")
     rng = _generator(rng)
@@ -538,9 +537,10 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
                       f"expert (std <= STD_FLOOR) and are left out of the imitation cost", stacklevel=2)
     experts = [scaler.transform(s)[:, varies] for s in demos]
     if method == "scotil":  # one averaged demonstration per run, or the whole pool (ablation)
-        target = (np.concatenate(experts) if scotil_exact_pool
-                  else concatenate_and_subsample(experts, scotil_atoms, rng))
-    kappa = len(experts) / (len(experts) + 1) ** 2  # the agent factor λ_a(1 − λ_a), uniform λ
+        target = (np.concatenate(experts) if scotil_exact_pool else
+                  concatenate_and_subsample(experts, scotil_atoms, rng, by == "equal", by))
+    lam = length_weights(experts) if by == "length" else None  # SMMOTIL's λ; None: 1/(P + 1)
+    kappa = len(experts) / (len(experts) + 1) ** 2  # the agent factor λ_a(1 − λ_a), λ_a = 1/(P + 1) either way
 
     def reward_fn(next_observations, rng):
         d = len(scaler.mean)
@@ -549,9 +549,9 @@ def imitation_reward_fn(method, demonstrations, rng, *, n_directions=50, alpha=R
         if method == "scotil":
             costs = sliced_w2_costs(x, target, theta)
         elif smmotil_part == "agent":
-            costs = barycenter_w2_costs(x, experts, theta)
+            costs = barycenter_w2_costs(x, experts, theta, lam)
         else:
-            costs = sliced_mw2_costs(x, experts, theta) / kappa  # the full tuple cost, the default part
+            costs = sliced_mw2_costs(x, experts, theta, lam) / kappa  # the full tuple cost, the default part
         return cost_to_reward(costs, len(x), alpha, beta, transform)
 
     return reward_fn

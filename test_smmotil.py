@@ -269,6 +269,36 @@ def test_sec3_1_concatenate_and_subsample_draws_pool_rows_by_rng_choice_and_a_se
     assert np.array_equal(sm.concatenate_and_subsample(demos, n_atoms, 17, replace=replace), s)
 
 
+def _chi2(draws, probabilities):
+    """Pearson's χ² of the counts of ``draws`` (indices) against n·probabilities, and its degrees of freedom."""
+    counts = np.bincount(draws, minlength=len(probabilities))
+    expected = len(draws) * np.asarray(probabilities)
+    return float(np.sum((counts - expected) ** 2 / expected)), len(probabilities) - 1
+
+
+@pytest.mark.parametrize("lengths", [(2, 30, 8), (1, 50), (6, 6, 6)])  # equal lengths: the concatenation's law
+def test_sec3_1_equal_expert_weights_draw_a_state_of_expert_p_with_probability_one_over_p_t_p(lengths):
+    demos = [np.column_stack([np.full(T, p), np.arange(T)]).astype(float) for p, T in enumerate(lengths)]
+    pool = np.concatenate(demos)  # row r of the pool is (expert, index): its draws name it
+    s = sm.concatenate_and_subsample(demos, 60_000, _rng(70), replace=True, expert_weights="equal")
+    draws = np.argmax(np.all(s[:, None, :] == pool[None], axis=2), axis=1)  # (n,) the pool row of each draw
+    law = np.concatenate([np.full(T, 1 / (len(lengths) * T)) for T in lengths])  # 1/(P·T_p)
+    chi2, dof = _chi2(draws, law)
+    assert chi2 < dof + 6 * np.sqrt(2 * dof)  # χ²_dof has mean dof, std √(2 dof): fails only for another law
+    by_length = _chi2(draws, np.full(len(pool), 1 / len(pool)))[0]
+    assert (by_length < dof + 6 * np.sqrt(2 * dof)) == (len(set(lengths)) == 1)  # the two laws differ iff lengths do
+    stats = pytest.importorskip("scipy.stats", reason="scipy.stats.chi2 gives the p-value of the χ² test")
+    assert stats.chi2.sf(chi2, dof) > 1e-4
+
+
+def test_sec3_1_equal_expert_weights_draws_come_from_rng_choice_with_the_law_as_p():
+    demos = [np.arange(4.0).reshape(2, 2), 10 + np.arange(8.0).reshape(4, 2)]
+    s = sm.concatenate_and_subsample(demos, 9, _rng(71), replace=True, expert_weights="equal")
+    p = [0.25, 0.25, 0.125, 0.125, 0.125, 0.125]
+    assert np.array_equal(s, np.concatenate(demos)[_rng(71).choice(6, size=9, replace=True, p=p)])
+    assert np.array_equal(sm.concatenate_and_subsample(demos, 9, 71, True, "equal"), s)
+
+
 # ---- Eq. (3): one-dimensional multi-marginal W2 ---------------------------------------------
 def test_eq3_barycentric_cost_is_half_weighted_pairwise_squares_and_agent_factor_term_plus_spread():
     rng = _rng(17)
@@ -340,6 +370,25 @@ def test_eq6_unequal_length_costs_equal_common_quantile_grid_oracle(part):
     lam = np.array([0.2, 0.5, 0.3])
     ref = np.mean([_grid(t @ agent.T, [t @ e.T for e in experts], lam, part, 12) for t in theta], axis=0)
     assert np.max(np.abs(sm.sliced_mw2_costs(agent, experts, theta, lam, part) - ref)) <= 1e-14
+
+
+def test_eq6_length_weights_are_mean_length_for_the_agent_then_each_length_over_the_sum_by_hand():
+    demos = [np.zeros((T, 2)) for T in (2, 30, 16)]  # T̄ = 16: λ = (16, 2, 30, 16)/64
+    assert np.allclose(sm.length_weights(demos), [0.25, 2 / 64, 30 / 64, 0.25], rtol=0, atol=1e-15)
+    for P, T in [(5, 200), (3, 7), (1, 13), (7, 1)]:  # equal lengths: the equal weights, bit for bit
+        assert np.array_equal(sm.length_weights([np.zeros((T, 1))] * P), np.full(P + 1, 1 / (P + 1)))
+
+
+@pytest.mark.parametrize("lengths, n", [((2, 40, 25, 31), 30), ((30, 17, 44), 23)])
+def test_eq4_eq6_length_weighted_smw2_and_tuple_costs_equal_half_lambda_weighted_pairwise_pot_sw2(lengths, n):
+    ot = _pot()
+    agent, experts, theta = _smm_problem(72, lengths, n)
+    lam, mus = sm.length_weights(experts), [agent, *experts]
+    ref = 0.5 * sum(lam[i] * lam[j] * ot.sliced_wasserstein_distance(mus[i], mus[j], projections=theta.T, p=2) ** 2
+                    for i in range(len(mus)) for j in range(len(mus)))
+    assert abs(sm.sliced_mw2_squared(mus, theta, lam) - ref) <= 1e-12
+    assert abs(sm.sliced_mw2_costs(agent, experts, theta, lam, part="tuple").sum() - ref) <= 1e-12
+    assert abs(lam[0] - 1 / (len(lengths) + 1)) <= 1e-15  # the agent keeps the paper's weight
 
 
 @pytest.mark.parametrize("part", ["tuple", "agent"])
@@ -486,6 +535,45 @@ def test_sec3_3_reward_fn_defaults_are_the_paper_values(method):
                                                            scotil_atoms=200)(agent, 1))
     smallest = sm.imitation_reward_fn(method, demos, 0, n_directions=1, scotil_atoms=1)(agent[:1], 1)
     assert smallest.shape == (1,) and 0 < smallest[0] <= 1
+
+
+@pytest.mark.parametrize("method, paper, other", [("scotil", "length", "equal"), ("smmotil", "equal", "length")])
+def test_sec3_3_reward_fn_default_expert_weights_are_the_papers_and_the_other_weighting_changes_the_rewards(
+        method, paper, other):
+    demos, agent = _demos(lengths=(100, 12, 60)), _rng(73).normal(3.0, 2.0, size=(30, 4))
+    ours = sm.imitation_reward_fn(method, demos, _rng(74), scotil_atoms=80)(agent, 1)
+    assert sm.PAPER_WEIGHTS[method] == paper
+    assert np.array_equal(ours, sm.imitation_reward_fn(method, demos, _rng(74), scotil_atoms=80,
+                                                       expert_weights=paper)(agent, 1))
+    assert not np.allclose(ours, sm.imitation_reward_fn(method, demos, _rng(74), scotil_atoms=80,
+                                                        expert_weights=other)(agent, 1))
+
+
+@pytest.mark.parametrize("method, part", [("scotil", "agent"), ("smmotil", "agent"), ("smmotil", "tuple")])
+def test_sec3_3_reward_fn_with_the_other_expert_weights_is_the_documented_composition(method, part):
+    demos, agent = _demos(lengths=(40, 7, 25)), _rng(75).normal(3.0, 3.0, size=(25, 4))
+    by = "equal" if method == "scotil" else "length"
+    fn = sm.imitation_reward_fn(method, demos, _rng(76), n_directions=7, smmotil_part=part, scotil_atoms=90,
+                                expert_weights=by)
+    mean, std = np.concatenate(demos).mean(axis=0), np.concatenate(demos).std(axis=0)
+    experts = [(d - mean) / std for d in demos]
+    x, theta = (agent - mean) / std, sm.sample_directions(7, 4, _rng(77))
+    if method == "scotil":  # 90 > 72 pooled states: the equal-weight subsample draws with replacement
+        costs = sm.sliced_w2_costs(x, sm.concatenate_and_subsample(experts, 90, _rng(76), True, "equal"), theta)
+    elif part == "agent":
+        costs = sm.barycenter_w2_costs(x, experts, theta, sm.length_weights(experts))
+    else:
+        costs = sm.sliced_mw2_costs(x, experts, theta, sm.length_weights(experts)) * 16 / 3  # / κ, λ_a = 1/4
+    assert np.max(np.abs(fn(agent, 77) - np.exp(-len(x) * costs))) <= 1e-12
+
+
+@pytest.mark.parametrize("part", ["agent", "tuple"])
+def test_sec3_3_eq6_with_equal_lengths_smmotil_by_length_is_the_equal_weighting_bit_for_bit(part):
+    demos, agent = _demos(lengths=(50, 50, 50, 50)), _rng(78).normal(3.0, 2.0, size=(40, 4))
+    equal = sm.imitation_reward_fn("smmotil", demos, 0, smmotil_part=part, expert_weights="equal")
+    length = sm.imitation_reward_fn("smmotil", demos, 0, smmotil_part=part, expert_weights="length")
+    for seed in range(3):
+        assert np.array_equal(length(agent, seed), equal(agent, seed))
 
 
 @pytest.mark.parametrize("method", ["scotil", "smmotil"])
@@ -687,6 +775,14 @@ _BAD = [  # (equation-argument, call, exception, the argument named, tokens show
     ("sec3_3-scotil_atoms-float", lambda: _reward(scotil_atoms=2.0), T, "scotil_atoms", "2.0"),
     ("sec3_3-scotil_atoms-over-pool", lambda: _reward("scotil", scotil_atoms=10), V, "scotil_atoms", "10"),
     ("sec3_3-scotil_exact_pool-str", lambda: _reward(scotil_exact_pool="no"), T, "scotil_exact_pool", "'no'"),
+    ("sec3_3-expert_weights", lambda: _reward(expert_weights="paper"), V, "expert_weights", "'paper'"),
+    ("sec3_3-scotil_exact_pool-equal", lambda: _reward("scotil", scotil_exact_pool=True, expert_weights="equal"), V,
+     "scotil_exact_pool", "True"),
+    ("sec3_1-expert_weights", lambda: sm.concatenate_and_subsample([_X], 2, 0, expert_weights=1), V, "expert_weights",
+     "int 1"),
+    ("sec3_1-equal-without-replace", lambda: sm.concatenate_and_subsample([_X], 2, 0, expert_weights="equal"), V,
+     "replace", "False"),
+    ("eq6-length_weights-demonstrations", lambda: sm.length_weights([]), V, "demonstrations", "[]"),
     ("sec3_3-demonstrations-1d", lambda: _reward(demos=Z(5)), V, "demonstrations", ("(5,)", "(T_p, 1)")),
     ("sec3_3-demonstrations-constant", lambda: _reward(demos=[Z((5, 3))]), V, "demonstrations", None),
     ("sec3_3-next_observations-d", lambda: _reward()(Z((3, 2)), 0), V, "next_observations", ("(3, 2)", "(n, 3)")),

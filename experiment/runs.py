@@ -59,6 +59,9 @@ class ExperimentConfig:
     """Atoms of SCOTIL's subsampled expert measure (paper Sec. 3.1: t, the episode length)."""
     scotil_exact_pool: bool = False
     """Ablation: match the whole concatenated pool instead of a subsample (not the paper)."""
+    expert_weights: str | None = None
+    """Experts' weights λ: "length" or "equal" for both methods, None for each method's paper
+    weights (smmotil.PAPER_WEIGHTS); a run's spec names them only where they differ from those."""
     constant_reward: float = 0.6
     """Per-step reward of the constant control: about the mean imitation reward per step of
     the full run (`mean_imitation_reward_per_step` in figures/summary.json)."""
@@ -97,6 +100,11 @@ class ExperimentConfig:
                                  f"{getattr(self, name)}; lower {name} or raise episodes")
         sweep.check_choice("reward_transform", self.reward_transform, ("exp", "negative"))
         sweep.check_choice("smmotil_part", self.smmotil_part, ("agent", "tuple"))
+        if self.expert_weights is not None:
+            sweep.check_choice("expert_weights", self.expert_weights, ("length", "equal"))
+        if self.expert_weights == "equal" and self.scotil_exact_pool:
+            raise ValueError("expert_weights='equal' needs scotil_exact_pool=False (the exact pool "
+                             "weighs by length), got scotil_exact_pool=True")
         sweep.check_choice("pendulum_version", self.pendulum_version, envs.PENDULUM_VERSIONS)
         if not isinstance(self.scotil_exact_pool, bool):
             raise TypeError(f"scotil_exact_pool must be a bool, got {self.scotil_exact_pool!r}")
@@ -141,6 +149,8 @@ def run_spec(group, method, seed, config, expert_set=None):
             spec["reward"]["scotil_exact_pool"] = config.scotil_exact_pool
         else:
             spec["reward"]["smmotil_part"] = config.smmotil_part
+        if config.expert_weights not in (None, smmotil.PAPER_WEIGHTS[method]):  # the paper's add no
+            spec["reward"]["expert_weights"] = config.expert_weights  # key: one spec for those runs
         spec["demos"] = expert_set.digest()
     if method == "constant":
         spec["constant_reward"] = config.constant_reward

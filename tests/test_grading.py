@@ -174,7 +174,7 @@ def test_the_renamed_private_copy_passes_every_graded_test_with_the_table_printe
 def test_the_paper_map_names_every_public_function_and_class_of_smmotil():
     public = {node.name for node in ast.parse(SOURCE).body
               if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_")}
-    assert set(_paper_map()) == public and len(public) == 14
+    assert set(_paper_map()) == public and len(public) == 15
 
 
 @pytest.mark.parametrize("name", _paper_map())

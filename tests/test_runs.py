@@ -208,6 +208,7 @@ READERS = {  # field: (a value other than the default, the run kinds whose spec 
     "episodes": (40, ALL), "n_directions": (5, OT), "reward_alpha": (2.0, OT), "reward_beta": (0.2, OT),
     "reward_transform": ("negative", OT), "smmotil_part": ("tuple", {"smmotil"}),
     "scotil_atoms": (50, {"scotil"}), "scotil_exact_pool": (True, {"scotil"}),
+    "expert_weights": ("equal", {"scotil"}),  # "length": {"smmotil"} (test_each_expert_weighting_...)
     "constant_reward": (0.9, {"constant", "true_reward_matched"}),
     "pendulum_version": ("v1", "Pendulum"),  # every run on Pendulum, none on CartPole
     "moving_window": (5, set()), "final_window": (5, set()), "bootstrap_samples": (100, set()),
@@ -288,6 +289,7 @@ CHANGES = {  # field: (a value other than the base's, the run kinds whose output
     "episodes": (2, ALL), "n_directions": (2, OT), "reward_alpha": (2.0, OT), "reward_beta": (0.2, OT),
     "reward_transform": ("negative", OT), "smmotil_part": ("tuple", {"smmotil"}),
     "scotil_atoms": (7, {"scotil"}), "scotil_exact_pool": (True, {"scotil"}),
+    "expert_weights": ("equal", {"scotil"}),  # equal lengths here: "length" changes no run's output
     # these two act through learning: their base runs learn from the 20th step on
     "constant_reward": (0.9, {"constant", "true_reward_matched"}),
     "dqn": (dq.DQNConfig(learning_starts=20, batch_size=8, lr=0.05), ALL - RANDOM),
@@ -305,6 +307,30 @@ def test_a_config_choice_changes_what_its_runs_compute_and_nothing_else(field):
         a, b = history(base, method, group), history(changed, method, group)
         assert same(a, history(base, method, group)), method  # left alone: the same
         assert same(a, b) == (method not in kinds), (field, method)
+
+
+@pytest.mark.parametrize("weights, changed", [("length", {"smmotil"}), ("equal", {"scotil"}), (None, set())])
+def test_each_expert_weighting_changes_the_spec_key_and_run_of_exactly_the_method_it_is_not_the_paper_weighting_of(
+        weights, changed):
+    assert len({len(x) for x in SETS["cartpole-length"].states}) > 1  # demonstrations of unequal lengths
+    base = dataclasses.replace(TINY, episodes=1, final_window=1, moving_window=1, scotil_atoms=50,
+                               dqn=dq.DQNConfig(learning_starts=10**6, batch_size=8))
+    config = dataclasses.replace(base, expert_weights=weights)
+    before, after = keys(base, CARTPOLE_RUNS), keys(config, CARTPOLE_RUNS)
+    assert {m for m in CARTPOLE_RUNS if before[m] != after[m]} == changed
+    for method in runs.METHODS:
+        spec = runs.run_spec("cartpole-length", method, 0, config, SETS["cartpole-length"])
+        assert spec["reward"].get("expert_weights") == (weights if method in changed else None)
+        a, b = history(base, method, "cartpole-length"), history(config, method, "cartpole-length")
+        assert same(a, b) == (method not in changed), method
+
+
+def test_on_demonstrations_of_equal_lengths_smmotil_by_length_computes_the_paper_run_bit_for_bit():
+    assert len({len(x) for x in SETS["pendulum-length"].states}) == 1
+    base = dataclasses.replace(TINY, episodes=2, final_window=1, moving_window=1)
+    by_length = dataclasses.replace(base, expert_weights="length")
+    assert keys(base, {"smmotil": "pendulum-length"}) != keys(by_length, {"smmotil": "pendulum-length"})
+    assert same(history(base, "smmotil", "pendulum-length"), history(by_length, "smmotil", "pendulum-length"))
 
 
 @pytest.mark.parametrize("version", envs.PENDULUM_VERSIONS)
@@ -473,11 +499,18 @@ def test_a_busy_results_dir_is_refused_before_experts_are_trained(tmp_path, monk
     ("reward_alpha", float("nan"), TypeError), ("constant_reward", float("inf"), TypeError),
     ("constant_reward", True, TypeError), ("reward_transform", "log", ValueError),
     ("smmotil_part", "all", ValueError), ("pendulum_version", "v2", ValueError),
+    ("expert_weights", "paper", ValueError), ("expert_weights", 1, ValueError),
     ("confidence", 1.0, ValueError), ("confidence", 0.0, ValueError), ("dqn", {"lr": 1e-3}, TypeError),
 ])
 def test_experiment_config_refuses_a_bad_field_naming_it_and_the_value(field, value, error):
     with raises_naming(error, field, "dict" if isinstance(value, dict) else repr(value)):
         runs.ExperimentConfig(**{field: value})
+
+
+def test_experiment_config_refuses_equal_expert_weights_with_the_exact_pool_naming_both():
+    with raises_naming(ValueError, "expert_weights", "scotil_exact_pool=True"):
+        runs.ExperimentConfig(expert_weights="equal", scotil_exact_pool=True)
+    assert runs.ExperimentConfig(expert_weights="length", scotil_exact_pool=True).scotil_exact_pool
 
 
 def test_experiment_config_accepts_its_edge_values():
