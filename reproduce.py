@@ -44,13 +44,13 @@ import sys
 import time
 from pathlib import Path
 
-from experiment import experts, figure3, prepare, regime, runs, stats, studies, sweep
+from experiment import experts, figure3, prepare, regime, runs, stats, studies, sweep, weights
 
 QUICK = {"seeds": 3, "episodes": 100}
 """`--quick`: the reduced sweep for a first look and for CI."""
 FULL = {"seeds": 10, "episodes": runs.ExperimentConfig.episodes}
 """The full default reproduction: the only sweep that writes the committed figures/."""
-JOBS = ("figure3", "quick", "sensitivity", "targets", "regime", "animations")
+JOBS = ("figure3", "quick", "sensitivity", "targets", "regime", "weights", "animations")
 _ANY = {"--workers", "--regenerate-experts"}
 _SWEPT = _ANY | {"--seeds", "--episodes", "--final-window", "--settings", "--results-dir",
                  "--figures-dir"}
@@ -60,6 +60,7 @@ READS = {
     "sensitivity": _SWEPT | {"--sensitivity", "--choices"},
     "targets": _SWEPT | {"--targets"},
     "regime": _SWEPT | {"--regime"},
+    "weights": _SWEPT | {"--weights"},
     "animations": _ANY | {"--animations", "--episodes", "--settings", "--figures-dir"},
     "experts-only": _ANY | {"--experts-only", "--settings", "--results-dir"},  # the lock's
 }
@@ -70,6 +71,7 @@ RUNS_PER_SEED = {
     "sensitivity": lambda settings, kinds: studies.sensitivity_runs_per_seed(settings, kinds),
     "targets": lambda settings, kinds: studies.targets_runs_per_seed(settings),
     "regime": lambda settings, kinds: regime.runs_per_seed(regime.cells_for(settings)),
+    "weights": lambda settings, kinds: weights.runs_per_seed(regime.cells_for(settings)),
     "animations": lambda settings, kinds: len(settings) * len(runs.METHODS),  # seeds: 1
 }
 """How many runs a job holds per seed, for prepare.check_size (at most)."""
@@ -102,6 +104,10 @@ def parser():
     job.add_argument("--regime", action="store_true",
                      help="the regime map: SMMOTIL − SCOTIL against the separation of their "
                      "targets, Figure 3's cells and two knobs that move the targets apart")
+    job.add_argument("--weights", action="store_true",
+                     help="the weights study: target (mixture, barycenter) x expert weights (by "
+                     "length, equal) on the regime map's cells whose demonstrations differ in "
+                     "length, and the ideal expert trained on the agent's dynamics")
     job.add_argument("--animations", action="store_true",
                      help="GIFs of the experts and of a trained SCOTIL and SMMOTIL agent")
     p.add_argument("--seeds", type=int, default=None,
@@ -151,6 +157,7 @@ def full_default(job, seeds, episodes, settings, kinds, window=None):
         "figure3": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "targets": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "regime": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
+        "weights": (FULL["seeds"], FULL["episodes"], list(experts.SETTINGS), list(runs.RUN_KINDS)),
         "sensitivity": (studies.SENSITIVITY_SEEDS, FULL["episodes"], list(experts.SETTINGS),
                         list(studies.SENSITIVITY)),
         "animations": (seeds, FULL["episodes"], list(studies.ANIMATED), list(kinds)),
@@ -169,7 +176,8 @@ def paths(job, seeds, episodes, settings, kinds, results_dir=None, figures_dir=N
         if default:
             results_dir = prepare.RESULTS_DIR / ("full" if full else "quick")
         else:
-            job_key = "figure3" if job in ("quick", "targets", "regime") else job  # Figure 3's runs
+            on_figure3 = ("quick", "targets", "regime", "weights")  # jobs on Figure 3's runs
+            job_key = "figure3" if job in on_figure3 else job
             key = [job_key, seeds, episodes, list(settings), list(kinds)]
             if chosen_window(window, episodes) is not None:
                 key.append(window)
@@ -271,6 +279,9 @@ def _run(args, job):
         elif job == "regime":
             result = regime.run_regime(regime.cells_for(settings), plan)
             table, name = regime.format_regime(result), "regime.json"
+        elif job == "weights":
+            result = weights.run_weights(regime.cells_for(settings), plan)
+            table, name = weights.format_weights(result), "weights.json"
         else:
             result = figure3.run_experiment(settings, kinds, plan)
             table, name = stats.format_verdict(result), "summary.json"

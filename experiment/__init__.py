@@ -12,6 +12,8 @@ package composes them into the paper's experiment. Read it in this order:
     figures.py     every plot (Figure 3, the studies, the regime map), drawn from the saved JSON
     studies.py     the sensitivity study, the targets study, the animations
     regime.py      the regime map: SMMOTIL − SCOTIL as the mixture and barycenter move apart
+    weights.py     geometry or weights: target (mixture, barycenter) × expert weights, and the
+                   ideal expert trained on the agent's own dynamics
     animations.py  the GIF writer
     sweep.py       saved runs, digests, the pool, the lock, clean stops (knows nothing of the paper)
     benchmarks.py  speed beside Gymnasium, POT and PyTorch: `python -m experiment.benchmarks`

@@ -11,6 +11,7 @@ observations s_1..s_T; and a JSON string `meta` with each expert's parameters an
     write_experts, read_experts  -- any such file (the regime map's spread experts too)
     CachedSet, ensure_cached     -- one file of the cache in data/; load it or train it
     save_experts, load_experts, ensure_experts  -- Table 1's files in that cache
+    ideal_set, ensure_ideal      -- the ideal experts: trained on the agent's own dynamics
 """
 
 from __future__ import annotations
@@ -196,6 +197,8 @@ class CachedSet:
     """Keywords written into the file's meta besides the experts' (e.g. {"spread": 2})."""
     timed: bool = False
     """True: a trained expert's progress line gives its training time too."""
+    demo_seeds: tuple = None
+    """Reset seed of each expert's demonstration; None: the ExpertConfig's demo_seed."""
 
     def load(self):
         """The ExpertSet in `path`, checked (read_experts): FileNotFoundError when absent."""
@@ -225,7 +228,9 @@ def ensure_cached(wanted, regenerate=False, executor=None, workers=None, config=
             out[key] = cached.load()
             continue
         for i, p in enumerate(cached.params):
-            calls[key, i] = (train_expert, (SETTINGS[cached.setting][0], p, config))
+            cfg = config if cached.demo_seeds is None else dataclasses.replace(
+                config, demo_seed=cached.demo_seeds[i])
+            calls[key, i] = (train_expert, (SETTINGS[cached.setting][0], p, cfg))
 
     def report(call, result):
         (key, _), (_, meta) = call, result
@@ -277,6 +282,35 @@ def ensure_experts(settings=tuple(SETTINGS), regenerate=False, executor=None, wo
     settings = sweep.check_names("settings", settings, SETTINGS)
     return ensure_cached({s: cached_set(s, data_dir) for s in settings}, regenerate,
                          executor, workers, config, progress)
+
+
+IDEAL_DEMO_SEEDS = (2021, 2022, 2023, 2024, 2025)
+"""Reset seeds of the ideal experts' demonstrations (Table 1's demo_seed first)."""
+
+
+def ideal_set(env_name, data_dir=DATA_DIR):
+    """The CachedSet of the ideal expert of `env_name`: an expert trained as Table 1's, on
+    the agent's own dynamics (Table 1's agent parameters, envs.PAPER_EXPERTS), with one
+    greedy demonstration from each reset seed of IDEAL_DEMO_SEEDS (one training per
+    demonstration, as each Table 1 expert's). Its setting is the env's first of SETTINGS;
+    the agent's parameters are the same in both of the env's settings."""
+    sweep.check_choice("env_name", env_name, envs.PAPER_EXPERTS)
+    setting = next(s for s, (e, _) in SETTINGS.items() if e == env_name)
+    agent = dict(envs.PAPER_EXPERTS[env_name]["agent"])
+    return CachedSet(setting, (agent,) * len(IDEAL_DEMO_SEEDS),
+                     Path(data_dir) / f"experts_{env_name.lower()}-ideal.npz",
+                     f"{env_name} ideal", "delete it and run `python reproduce.py --weights` "
+                     "to retrain it", {"ideal": env_name}, timed=True,
+                     demo_seeds=IDEAL_DEMO_SEEDS)
+
+
+def ensure_ideal(env_names=tuple(envs.PAPER_EXPERTS), executor=None, workers=None,
+                 data_dir=DATA_DIR, config=None, progress=print):
+    """Load the cached ideal experts of `env_names`, training the missing ones as Table
+    1's (ensure_cached). Returns dict env_name -> ExpertSet."""
+    env_names = sweep.check_names("env_names", env_names, envs.PAPER_EXPERTS)
+    return ensure_cached({e: ideal_set(e, data_dir) for e in env_names}, False, executor,
+                         workers, config, progress)
 
 
 def random_expert_set(setting, steps=40, seed=0):

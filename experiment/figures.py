@@ -1,11 +1,11 @@
 """The figures: Figure 3 of the paper, the sensitivity forest plot, the targets scatter,
 the regime map (with `expert_competence`, the number by which it marks a failing expert) and
-its picture of one cell, and two helpers the notebook's figures use (`break_at_wraps`,
-`parameter_label`).
+its picture of one cell, the weights study, and two helpers the notebook's figures use
+(`break_at_wraps`, `parameter_label`).
 
-Each plot function takes the JSON-ready dict that figure3.py, studies.py or regime.py
-saved and returns a matplotlib Figure; given a folder, it also writes the PNG there
-atomically. So a figure is redrawn from `figures/*.json` without rerunning anything:
+Each plot function takes the JSON-ready dict that figure3.py, studies.py, regime.py or
+weights.py saved and returns a matplotlib Figure; given a folder, it also writes the PNG
+there atomically. So a figure is redrawn from `figures/*.json` without rerunning anything:
 `load_saved` reads one, `redraw` redraws every PNG of a folder from its JSON.
 """
 
@@ -415,14 +415,81 @@ def plot_picture(study):
     return fig
 
 
+WEIGHTS_STYLE = {"weights, on the mixture": ("C1", "o"),
+                 "weights, on the barycenter": ("C0", "o"),
+                 "geometry, by length": ("C1", "s"), "geometry, equal": ("C0", "s")}
+"""Colour and marker of each pair of the weights study (weights.PAIRS): orange where the
+pair's other factor is SCOTIL's (mixture, or by length), blue SMMOTIL's; circles compare
+weights, squares geometry."""
+TARGET_STYLE = {"mixture, by length": ("C1", "o"), "mixture, equal": ("C1", "^"),
+                "barycenter, by length": ("C0", "^"), "barycenter, equal": ("C0", "o")}
+"""Colour and marker of each target of the weights study (weights.TARGETS): orange the
+mixture, blue the barycenter; circles the paper's weights, triangles the other."""
+
+
+def plot_weights(study, figures_dir=None):
+    """The weights study (weights.run_weights's dict), one column per cell: top, b − a of
+    the final score for each pair of targets sharing a factor (weights.PAIRS), with its
+    interval at the study's level, filled where it excludes 0, ringed in red where it
+    survives Holm across the study; middle, the standardised SW2² from the ideal expert's
+    states to each target (log scale); bottom, from each target's final agents to the
+    ideal expert's states (mean over seeds, with its interval). Writes ``weights.png``."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    names = list(study["cells"])
+    fig = Figure(figsize=(max(7.0, 1.3 * len(names) + 3.0), 8.5), layout="constrained")
+    top, middle, bottom = fig.subplots(3, 1, sharex=True)
+    level = f"{100 * study.get('confidence', 0.95):.0f} % interval"
+    for i, name in enumerate(names):
+        e = study["cells"][name]
+        for j, (pair, t) in enumerate(e["pairs"].items()):
+            colour, marker = WEIGHTS_STYLE[pair]
+            x, y = i + (j - 1.5) * 0.15, t["difference"]
+            filled = t["ci_low"] > 0 or t["ci_high"] < 0
+            top.errorbar(x, y, yerr=[[y - t["ci_low"]], [t["ci_high"] - y]], fmt=marker,
+                         color=colour, mfc=colour if filled else "white", capsize=2, ms=6)
+            if t.get("holm_significant"):
+                top.plot(x, y, "o", ms=13, mfc="none", mec="C3", mew=1.2)
+        for j, target in enumerate(e["ideal_to_target"]):
+            colour, marker = TARGET_STYLE[target]
+            x = i + (j - 1.5) * 0.15
+            middle.plot(x, e["ideal_to_target"][target], marker, color=colour, ms=6)
+            r = e["to_ideal"][target]
+            bottom.errorbar(x, r["mean"], yerr=[[r["mean"] - r["ci_low"]],
+                                                [r["ci_high"] - r["mean"]]],
+                            fmt=marker, color=colour, capsize=2, ms=6)
+    top.axhline(0.0, color="k", lw=0.8)
+    top.set_ylabel(f"final score b − a\n({level})")
+    middle.set_yscale("log")
+    middle.set_ylabel("SW2², ideal expert\nto the target")
+    bottom.set_yscale("log")
+    bottom.set_ylabel("SW2², the target's final\nagents to the ideal expert")
+    bottom.set_xticks(range(len(names)),
+                      [f"{n}\n{study['cells'][n]['demo_lengths']}" for n in names],
+                      rotation=30, ha="right", fontsize=7)
+    handles = [Line2D([], [], ls="", marker=m, color=c, label=f"{p}: "
+                      f"{study['pairs'][p]['b']} − {study['pairs'][p]['a']}")
+               for p, (c, m) in WEIGHTS_STYLE.items() if p in study["pairs"]]
+    handles += [Line2D([], [], ls="", marker=m, color=c, label=t)
+                for t, (c, m) in TARGET_STYLE.items()]
+    handles.append(Line2D([], [], ls="", marker="o", ms=10, mfc="none", mec="C3",
+                          label="significant after Holm"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=7)
+    if figures_dir is not None:
+        save_figure(fig, Path(figures_dir) / "weights.png")
+    return fig
+
+
 def redraw(folder):
     """Redraw every PNG of this module in `folder` (e.g. figures/) from the JSON saved
-    there: figure3*.png from summary.json, sensitivity.png, targets.png, regime.png; a JSON
-    that is absent is skipped. Returns the names of the JSON files drawn."""
+    there: figure3*.png from summary.json, sensitivity.png, targets.png, regime.png,
+    weights.png; a JSON that is absent is skipped. Returns the names of the JSON files drawn."""
     plots = {"summary.json": (plot_figure3, "python reproduce.py"),
              "sensitivity.json": (plot_sensitivity, "python reproduce.py --sensitivity"),
              "targets.json": (plot_targets, "python reproduce.py --targets"),
-             "regime.json": (plot_regime, "python reproduce.py --regime")}
+             "regime.json": (plot_regime, "python reproduce.py --regime"),
+             "weights.json": (plot_weights, "python reproduce.py --weights")}
     drawn = []
     for name, (plot, command) in plots.items():
         if (Path(folder) / name).exists():
