@@ -250,3 +250,16 @@ def test_the_barycenter_points_of_shifted_copies_sit_on_the_middle_copy():
     theta = smmotil.sample_directions(50, 2, np.random.default_rng(2))
     assert smmotil.sliced_w2_squared(points, demos[2], theta) < 1e-3
     assert smmotil.sliced_w2_squared(points, np.concatenate(demos), theta) > 1.0
+
+
+def test_the_maps_table_reports_each_cells_competence_a_failing_expert_below_the_bar():
+    """The table names competence (the lowest expert return between the random policy, 0,
+    and the true-reward DQN, 1): cartpole-mass's 0.001 kg-cart expert fails (return 3 of
+    200), cartpole-length's experts all balance."""
+    from experiment.prepare import FIGURES_DIR
+    study = json.loads((FIGURES_DIR / "regime.json").read_text())
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ")
+            for line in regime.format_regime(study).splitlines() if line.startswith("| ")}
+    column = rows["cell"].index("competence")
+    assert float(rows["cartpole-mass"][column]) < figures.FAILING
+    assert float(rows["cartpole-length"][column]) > figures.FAILING
