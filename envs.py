@@ -5,26 +5,23 @@ Both are written out in plain Python (``math`` on floats, one NumPy array per st
 equation is visible; Gymnasium [13] (successor of OpenAI Gym [12]) is only a test oracle.
 
 Paper map
+    Table 1, agent and experts   -> ``PAPER_EXPERTS``, ``expert_params``
     Sec. 4, "Pendulum-v0"        -> ``Pendulum(version="v0")`` (default "v1": Gymnasium's)
     Sec. 4, "CartPole-v0"        -> ``CartPole`` (physics of [14]; v0 = 200-step limit)
-    Table 1, agent and experts   -> ``PAPER_EXPERTS``, ``expert_params``
     App. Table 2, max steps 200  -> ``max_steps=200`` (both constructors)
 
 Notation: θ angle from upright (rad), θ̇ its rate (rad/s), u torque (N m), F force (N), x cart
 position (m), l length (m; CartPole: HALF the pole), m, m_c, m_p masses (kg), g (m/s²).
 
-Use: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then ``env.step(action)``; with
-Gymnasium installed, ``gymnasium.make("envs:smmotil/CartPole-v1", length=1.2)`` builds a real
-``gymnasium.Env`` (ids in ``GYMNASIUM_IDS``), whichever of the two was imported first; importing
-this file never imports Gymnasium.
-Test: ``python -m pytest tests/test_envs.py envs.py``. References (numbered as in the README):
-[1] Sebag, Cohen, Deisenroth, arXiv:2307.10810. [12] Brockman et al., OpenAI Gym,
-arXiv:1606.01540. [13] Towers et al., Gymnasium, arXiv:2407.17032. [14] Barto, Sutton,
-Anderson, IEEE Trans. SMC 13(5):834-846, 1983.
+Use: ``env = make("CartPole"); obs, info = env.reset(seed=0)``, then ``env.step(action)``. Where
+Gymnasium is installed, importing this file imports it and registers three ids (the file's last
+lines): ``gymnasium.make("envs:smmotil/CartPole-v1", length=1.2)``; numpy alone runs the rest.
+Test: ``python -m pytest tests/test_envs.py envs.py``. References (numbered as in the README): [1]
+Sebag, Cohen, Deisenroth, arXiv:2307.10810. [12] Brockman et al., OpenAI Gym, arXiv:1606.01540.
+[13] Towers et al., Gymnasium, arXiv:2407.17032. [14] Barto, Sutton, Anderson, IEEE Trans. SMC
+13(5):834-846, 1983.
 """
 
-import difflib
-import importlib.util
 import inspect
 import math
 import numbers
@@ -34,12 +31,6 @@ import warnings
 
 import numpy as np
 
-PAPER_TORQUES = (-2.0, -1.0, 0.0, 1.0, 2.0)
-"""Pendulum's discrete torques (N m), one per action: the paper's discretisation for the DQN."""
-
-PENDULUM_VERSIONS = ("v0", "v1")
-"""Pendulum integrator orders: "v0" of gym <= 0.20 [12] (the paper's), "v1" of Gymnasium [13]."""
-
 PAPER_EXPERTS = {
     "Pendulum": {"agent": {"length": 1.0, "mass": 1.0},
                  "experts": {"length": (0.3, 0.5, 1.2, 1.5, 1.7),
@@ -48,213 +39,17 @@ PAPER_EXPERTS = {
                  "experts": {"length": (0.1, 0.3, 1.2, 1.5, 2.0),
                              "masscart": (0.001, 0.5, 2.1, 5.0, 8.0)}},
 }
-"""Paper Table 1: agent parameters and five expert values per varied parameter (see
-``expert_params``); CartPole ``length`` is the HALF pole length, ``masscart`` the cart's."""
+"""Paper Table 1: the agent, five experts per varied parameter (CartPole ``length``: HALF pole)."""
+
+PAPER_TORQUES = (-2.0, -1.0, 0.0, 1.0, 2.0)   # Pendulum's N m per action: the paper's, for the DQN
+PENDULUM_VERSIONS = ("v0", "v1")   # integrators of gym <= 0.20 [12] (the paper's), of Gymnasium
 
 
-# ---- Input checks: an error names the argument, what was expected and what was given ----
-def _finite(name, value, minimum, what):
-    """Return ``float(value)`` after checking it is a finite real number (int, float or NumPy;
-    not bool) > ``minimum`` (None: any)."""
-    if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be {what}, got {value!r} of type {type(value).__name__}")
-    if not math.isfinite(value) or (minimum is not None and value <= minimum):
-        raise ValueError(f"{name} must be {what}, got {value!r}")
-    return float(value)
-
-
-def _check_int(name, value, minimum):
-    """Return ``int(value)`` after checking it is an integer >= ``minimum`` (bools refused)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer >= {minimum}, "
-                        f"got {value!r} of type {type(value).__name__}")
-    if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _finite_floats(name, value, labels=None):
-    """``value`` as a tuple of finite floats, one per name in ``labels`` (else non-empty)."""
-    what = (f"{name} must be a {'non-empty' if labels is None else f'length-{len(labels)}'}"
-            f" sequence of finite numbers")
-    items = value.tolist() if isinstance(value, np.ndarray) else value
-    if isinstance(items, (str, bytes)) or not hasattr(items, "__len__"):
-        raise TypeError(f"{what}, got {value!r} of type {type(value).__name__}")
-    labels = labels or [f"{name}[{i}]" for i in range(len(items))]
-    if len(items) != len(labels) or not items:
-        raise ValueError(f"{what}, got {len(items)} values: {value!r}")
-    return tuple(_finite(label, item, None, "a finite number")
-                 for label, item in zip(labels, items))
-
-
-def _checked_action(action, n, start=0):
-    """``action`` as an int in ``range(start, start + n)``, by Gymnasium's ``Discrete.contains``
-    rule: a Python int (``True`` is 1, as in Python), a NumPy integer scalar or 0-d array."""
-    integer = isinstance(action, int) or (isinstance(action, (np.generic, np.ndarray))
-                                          and action.shape == ()
-                                          and np.issubdtype(action.dtype, np.integer))
-    if not integer:
-        raise TypeError(f"action must be an integer in {range(start, start + n)}, "
-                        f"got {action!r} of type {type(action).__name__}")
-    if not start <= action < start + n:
-        raise ValueError(f"action must be an integer in {range(start, start + n)}, "
-                         f"got {action!r}")
-    return operator.index(action)
-
-
-def _checked_torque(action, bound):
-    """``action`` as a Python float, if it is a shape-(1,) array-like of real numbers in
-    ``[-bound, bound]`` (what the continuous ``action_space`` contains; float32 kept exact)."""
-    x = np.asarray(action)
-    what = f"action must be a shape-(1,) array of one torque in [{-bound}, {bound}] (N m)"
-    if x.dtype.kind not in "iuf":
-        raise TypeError(f"{what}, got {action!r} of type {type(action).__name__}")
-    if x.shape != (1,) or not -bound <= x[0] <= bound:
-        raise ValueError(f"{what}, got {action!r}")
-    return float(x[0])
-
-
-def _check_derived(env, derived):
-    """Refuse parameters whose derived quantities overflow or vanish in float64: ``derived``
-    maps a property of ``env`` to the arguments it is computed from."""
-    for quantity, args in derived.items():
-        try:
-            value = getattr(env, quantity)
-        except ZeroDivisionError:   # a product of the parameters underflowed to 0
-            value = math.inf
-        if not math.isfinite(value) or value == 0.0:
-            given = ", ".join(f"{arg}={getattr(env, arg)!r}" for arg in args)
-            raise ValueError(f"{given} give {quantity} = {value!r}; expected parameters whose "
-                             f"{quantity} is a finite non-zero float64")
-
-
-def _generator(seed):
-    """``(np.random.default_rng(seed), seed)``; ``seed=None`` takes an OS-entropy seed and
-    returns it, as Gymnasium's ``seeding.np_random`` does."""
-    sequence = np.random.SeedSequence(None if seed is None else _check_int("seed", seed, 0))
-    return np.random.Generator(np.random.PCG64(sequence)), sequence.entropy
-
-
-# ---- Spaces: numpy-only versions of Gymnasium's Discrete and Box ----
-class _Space:
-    """What both spaces share: their own Generator for ``sample``, re-seeded by ``seed``."""
-    def __init__(self, shape, dtype):
-        self.shape, self.dtype = shape, np.dtype(dtype)
-        self.np_random = _generator(None)[0]
-
-    def seed(self, seed=None):
-        """Re-seed ``sample`` with ``np.random.default_rng(seed)``; return the seed used (for
-        None, one drawn from OS entropy). ``env.reset(seed=...)`` does not seed a space."""
-        self.np_random, used = _generator(seed)
-        return used
-
-
-class Discrete(_Space):
-    """The actions {start, ..., start + n - 1}, as Gymnasium's ``spaces.Discrete(n, start=0)``;
-    ``sample`` gives Gymnasium's samples for the same ``seed``, as Python ints.
-
-    >>> space = Discrete(5)
-    >>> space.seed(0), [space.sample() for _ in range(6)], space.contains(5), space
-    (0, [4, 3, 2, 1, 1, 0], False, Discrete(5))
-    """
-
-    def __init__(self, n, start=0):
-        self.n, self.start = _check_int("n", n, 1), _check_int("start", start, -sys.maxsize)
-        super().__init__((), np.int64)
-
-    def sample(self):
-        """A uniformly drawn element, as a Python int."""
-        return self.start + int(self.np_random.integers(self.n))
-
-    def contains(self, x):
-        """True if ``x`` is an integer (``step``'s rule: ``True`` counts as 1) in the space."""
-        try:
-            _checked_action(x, self.n, self.start)
-        except (TypeError, ValueError):
-            return False
-        return True
-
-    def __eq__(self, other):
-        return isinstance(other, Discrete) and (self.n, self.start) == (other.n, other.start)
-
-    def __repr__(self):
-        start = f", start={self.start}" if self.start else ""
-        return f"Discrete({self.n}{start})"
-
-
-class Box(_Space):
-    """The box ``low <= x <= high`` of float64 vectors, as Gymnasium's ``spaces.Box`` with
-    ``dtype=np.float64`` (classic-control observations are float32 there, same bounds).
-    ``sample`` draws as Gymnasium's: uniform on [low, high], exponential from a finite bound,
-    normal where both are infinite; the same numbers for the same ``seed``.
-
-    >>> box = Box([-1.0, -math.inf], [1.0, math.inf])
-    >>> box.shape, box.contains([0.5, -1e9]), box.contains([2.0, 0.0]), box == Box([-1, 0], [1, 0])
-    ((2,), True, False, False)
-    """
-
-    def __init__(self, low, high):
-        self.low, self.high = np.array(low, dtype=float), np.array(high, dtype=float)
-        if self.low.ndim != 1 or self.low.shape != self.high.shape or np.any(self.low > self.high):
-            raise ValueError(f"low and high must be vectors of one length with low <= high, "
-                             f"got low={low!r}, high={high!r}")
-        super().__init__(self.high.shape, np.float64)
-
-    def sample(self):
-        """A float64 vector drawn in the box (see the class docstring)."""
-        below, above = np.isfinite(self.low), np.isfinite(self.high)
-        x = np.empty(self.shape)
-        x[~below & ~above] = self.np_random.normal(size=np.sum(~below & ~above))
-        x[below & ~above] = self.np_random.exponential(size=np.sum(below & ~above)) + \
-            self.low[below & ~above]
-        x[~below & above] = self.high[~below & above] - \
-            self.np_random.exponential(size=np.sum(~below & above))
-        x[below & above] = self.np_random.uniform(self.low[below & above],
-                                                  self.high[below & above])
-        return x
-
-    def contains(self, x):
-        """True if ``x`` (cast to float64 if not an array) has this shape and lies in the box."""
-        try:
-            x = np.asarray(x, dtype=self.dtype) if not isinstance(x, np.ndarray) else x
-        except (TypeError, ValueError):
-            return False
-        return bool(np.can_cast(x.dtype, self.dtype) and x.shape == self.shape
-                    and np.all(self.low <= x) and np.all(x <= self.high))
-
-    def __eq__(self, other):
-        return (isinstance(other, Box) and self.shape == other.shape
-                and np.array_equal(self.low, other.low) and np.array_equal(self.high, other.high))
-
-    def __repr__(self):
-        return f"Box({self.low}, {self.high}, {self.shape}, {self.dtype})"
-
-
-def _clip(x, low, high):
-    """``np.clip(x, low, high)`` for one Python float."""
-    return low if x < low else high if x > high else x
-
-
-def _reset_bounds(options, defaults):
-    """``defaults`` (option name -> float) with the entries of ``options`` (None or a dict of
-    finite numbers under those names only) put in their place."""
-    if options is None:
-        return dict(defaults)
-    if not isinstance(options, dict):
-        raise TypeError(f"options must be None or a dict with keys from {tuple(defaults)}, "
-                        f"got {options!r} of type {type(options).__name__}")
-    unknown = [key for key in options if key not in defaults]
-    if unknown:
-        raise ValueError(f"options must have keys from {tuple(defaults)}, got {unknown!r}")
-    return {key: _finite(f"options[{key!r}]", options.get(key, default), None, "a finite number")
-            for key, default in defaults.items()}
-
-
-# ---- Shared by both tasks: Gymnasium's Env API around a subclass's physics ----
+# ---- Gymnasium's Env API, shared by both envs (a reader of the physics may skip it) ----
 class _Env:
-    """Seeding, step counter, truncation, end-of-episode guard and rendering. A subclass gives
-    the physics, ``_transition(state, action) -> (state, reward, terminated)`` and
-    ``_observe(state)``, the start box ``_start_box(options) -> (low, high)`` and ``draw``."""
+    """Seeding, step counter, truncation, end-of-episode guard and rendering around a subclass's
+    ``_transition(state, action) -> (state, reward, terminated)``, ``_observe(state)``, start box
+    ``_start_box(options) -> (low, high)``, ``draw``. Observations: float64 (Gymnasium: float32)."""
 
     spec = None                     # gymnasium.make sets the EnvSpec it built this env from
     frame_size = (600, 400)         # render("rgb_array") frame width and height (pixels)
@@ -265,39 +60,14 @@ class _Env:
             raise ValueError(f"render_mode must be None or one of "
                              f"{self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
-        self._np_random = self._np_random_seed = None   # made on first use, as in Gymnasium
         self._state, self._elapsed, self._ended = None, 0, "before reset()"
-        self._figure = self._pose = None                # render's figure, made on first use
+        self._np_random = self._np_random_seed = self._figure = self._pose = None   # on first use
 
-    @property
-    def max_steps(self):
-        """Truncation horizon (steps); None: never (TimeLimit's job)."""
-        return self._max_steps
-
-    @property
-    def elapsed_steps(self):
-        """Steps taken in this episode."""
-        return self._elapsed
-
-    @property
-    def n_actions(self):
-        """``action_space.n`` (Discrete actions only: AttributeError for a Box)."""
-        return int(self.action_space.n)
-
-    def _checked_action(self, action):
-        """What ``_transition`` takes: the action index, by ``Discrete``'s rule."""
-        space = self.action_space
-        return _checked_action(action, int(space.n), int(space.start))
-
-    @property
-    def obs_dim(self):
-        """Observation length."""
-        return self.observation_space.shape[0]
-
-    @property
-    def unwrapped(self):
-        """The env itself, under any wrappers."""
-        return self
+    max_steps = property(lambda self: self._max_steps, doc="Truncation horizon; None: never.")
+    elapsed_steps = property(lambda self: self._elapsed, doc="Steps taken in this episode.")
+    n_actions = property(lambda self: int(self.action_space.n), doc="``action_space.n``.")
+    obs_dim = property(lambda self: self.observation_space.shape[0], doc="Observation length.")
+    unwrapped = property(lambda self: self, doc="The env itself, under any wrappers.")
 
     @property
     def np_random(self):
@@ -313,9 +83,8 @@ class _Env:
         self._np_random, self._np_random_seed = value, -1    # -1: seed unknown, as Gymnasium
 
     def reset(self, *, seed=None, options=None):
-        """Start an episode from ``state ~ U(low, high)``; return ``(obs, {})``. An int ``seed``
-        re-seeds the env's Generator as Gymnasium's reset does, None continues it; ``options``
-        move the start box as in Gymnasium (see the class docstring)."""
+        """Start an episode, ``state ~ U(low, high)``, and return ``(obs, {})``. As Gymnasium's:
+        an int ``seed`` re-seeds the Generator, None continues it; ``options`` move the box."""
         low, high = self._start_box(options)
         if seed is not None:        # np.random.default_rng(seed) is what Gymnasium builds
             self._np_random, self._np_random_seed = _generator(seed)
@@ -324,15 +93,18 @@ class _Env:
         return self._observe(self._state), {}
 
     def _start(self, state):
-        self._state, self._elapsed, self._ended = state, 0, None   # None: episode running
+        self._state, self._elapsed, self._ended = state, 0, None   # None: the episode runs
         if self.render_mode == "human":
             self.render()
 
+    def _checked_action(self, action):
+        """What ``_transition`` takes: the action index, by ``Discrete``'s rule."""
+        return _checked_action(action, int(self.action_space.n), int(self.action_space.start))
+
     def step(self, action):
-        """One time step: ``(obs, reward, terminated, truncated, info)``; ``truncated`` on step
-        ``max_steps`` (Gymnasium's TimeLimit). After either flag, ``step`` raises RuntimeError
-        (Gymnasium only warns) until ``reset`` or a ``state`` assignment; FloatingPointError
-        where the parameters would give a non-finite state."""
+        """One step: ``(obs, reward, terminated, truncated, info)``, truncated on step ``max_steps``
+        (Gymnasium's TimeLimit). After either flag it raises RuntimeError (Gymnasium warns) until
+        ``reset`` or a ``state`` assignment; FloatingPointError for a non-finite new state."""
         checked = self._checked_action(action)
         if self._ended is not None:
             raise RuntimeError(f"step(action={action!r}) called {self._ended}; call "
@@ -360,12 +132,10 @@ class _Env:
         self._start(_finite_floats(f"{type(self).__name__}.state", value, self.STATE_NAMES))
 
     def render(self):
-        """Draw the current state with ``draw``: for ``render_mode="rgb_array"`` return it as an
-        (H, W, 3) uint8 frame, (W, H) = ``frame_size``; for "human" show it in a matplotlib
-        window for 1 / ``metadata["render_fps"]`` s and return None. As Gymnasium's, without a
-        ``render_mode`` it warns and returns None. Where matplotlib's backend has no window (no
-        display: Agg), "human" warns once per figure and draws unshown and unpaced (Gymnasium's
-        pygame raises there)."""
+        """Draw the state with ``draw``. "rgb_array": return an (H, W, 3) uint8 frame, (W, H) =
+        ``frame_size``; "human": show it in a matplotlib window for 1 / ``render_fps`` s, return
+        None (a backend with no window, Agg without a display, warns once and draws unshown and
+        unpaced; Gymnasium's pygame raises); no ``render_mode``: warn, return None (Gymnasium's)."""
         if self.render_mode is None:
             warnings.warn(f"render() does nothing with render_mode=None; construct the env with "
                           f"render_mode in {self.metadata['render_modes']}", stacklevel=2)
@@ -373,18 +143,7 @@ class _Env:
         if self._state is None:
             raise RuntimeError("render() called before reset(); call reset(seed=...) first")
         if self._figure is None:
-            size = (self.frame_size[0] / 100, self.frame_size[1] / 100)   # inches at 100 dpi
-            if self.render_mode == "human":
-                import matplotlib.pyplot as plt
-                self._figure = plt.figure(figsize=size, dpi=100)
-                if self._figure.canvas.required_interactive_framework is None:
-                    warnings.warn(f"render_mode='human' shows no window: matplotlib's backend "
-                                  f"{plt.get_backend()!r} has none (no display?); frames are "
-                                  f"drawn unshown, use render_mode='rgb_array'", stacklevel=2)
-            else:
-                from matplotlib.backends.backend_agg import FigureCanvasAgg
-                from matplotlib.figure import Figure
-                self._figure = FigureCanvasAgg(Figure(figsize=size, dpi=100)).figure
+            self._figure = _new_figure(self.render_mode, self.frame_size)
             self._pose = self.draw(self._figure.add_axes((0.0, 0.0, 1.0, 1.0)))
         self._pose(self._observe(self._state))
         if self.render_mode == "human":
@@ -406,14 +165,6 @@ class _Env:
         """For pickle and copy: all but the render figure, which ``render`` draws anew."""
         return {**self.__dict__, "_figure": None, "_pose": None}
 
-    @staticmethod
-    def _frame(ax, xlim, ylim):
-        """Axes ``ax`` as a blank scene in metres: equal scales, no ticks or frame."""
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-        ax.set_aspect("equal")
-        ax.set_axis_off()
-
     def __repr__(self):
         args = ", ".join(f"{name}={getattr(self, name)!r}" for name in self.PARAMETERS)
         return f"{type(self).__name__}({args})"
@@ -424,16 +175,13 @@ class Pendulum(_Env):
 
     A uniform rod of mass m and length l hangs from a frictionless pivot; a torque u at the
     pivot must swing it up and hold it upright. θ = 0 is upright (the goal), θ = ±π hangs
-    down; θ and u are counter-clockwise. ``state = (θ, θ̇)``, θ never wrapped.
-
-    Observation (float64; Gymnasium: float32), ``observation_space`` bounds: cos θ in [-1, 1],
-    sin θ in [-1, 1], θ̇ (rad/s) in [-8, 8]. Actions: ``Discrete(len(torques))``, action i
-    applies u = clip(torques[i], -2, 2) N m (discretised for the DQN, the paper's); with
-    ``continuous=True`` Gymnasium's ``Box(-2, 2, (1,))`` (float64 here), action [u]. Given the
-    same float64 torques, "v1" steps as Gymnasium's Pendulum-v1 bit for bit (states, rewards,
-    observations rounded to float32). Given a float32 torque, Gymnasium rounds its torque terms
-    in float32 (NumPy's promotion) and this step does not: rewards from one state differ by less
-    than 1e-9 (tests/test_envs.py checks it), so trajectories drift apart over an episode.
+    down; θ and u are counter-clockwise. ``state = (θ, θ̇)``, θ never wrapped. Observation,
+    ``observation_space`` bounds: cos θ, sin θ in [-1, 1], θ̇ (rad/s) in [-8, 8]. Actions:
+    ``Discrete(len(torques))``, action i applies u = clip(torques[i], -2, 2) N m (the paper's
+    discretisation for the DQN); ``continuous=True``: Gymnasium's ``Box(-2, 2, (1,))`` (float64
+    here), action [u], clipped to [-2, 2] as Gymnasium does (NaN, ±inf refused). "v1" steps as
+    Gymnasium's Pendulum-v1 bit for bit (states, rewards), a float32 u included: its terms
+    0.001 u² and 3u/(m l²) are rounded in float32, as NumPy does inside Gymnasium.
     Dynamics: inertia m l²/3 about the pivot, gravity torque (m g l/2) sin θ, so
 
     .. math:: \ddot\theta = \frac{3g}{2l}\sin\theta + \frac{3}{m l^2}\,u
@@ -449,7 +197,7 @@ class Pendulum(_Env):
 
     Parameters (read-only; ``gravity_coefficient``, ``torque_coefficient`` follow them)
         length, mass : float, default 1.0 -- rod length l (m), mass m (kg); Table 1 experts.
-        gravity : float, default 10.0 -- g (m/s²); Gymnasium's 10.0, not 9.81.
+        gravity : float, default 10.0 -- g (m/s²); Gymnasium's 10.0 (its keyword ``g``).
         torques : sequence of float, default ``PAPER_TORQUES`` -- N m per discrete action.
         continuous : bool, default False -- True: the action is the torque (no ``torques``).
         max_steps : int or None, default 200 -- truncation horizon (paper Table 2: 200).
@@ -496,40 +244,15 @@ class Pendulum(_Env):
                              else Discrete(len(self._torques)))
         self.observation_space = Box([-1.0, -1.0, -self.max_speed], [1.0, 1.0, self.max_speed])
 
-    @property
-    def length(self):
-        return self._length
-
-    @property
-    def mass(self):
-        return self._mass
-
-    @property
-    def gravity(self):
-        return self._gravity
-
-    @property
-    def torques(self):
-        """The torque of each discrete action (N m); None where ``continuous``."""
-        return self._torques
-
-    @property
-    def continuous(self):
-        return self._torques is None
-
-    @property
-    def version(self):
-        return self._version
-
-    @property
-    def gravity_coefficient(self):
-        """3g/(2l) (1/s²): θ̈ per unit sin θ."""
-        return 3 * self._gravity / (2 * self._length)
-
-    @property
-    def torque_coefficient(self):
-        """3/(m l²) (1/(kg m²)): θ̈ per N m, 1 / inertia."""
-        return 3.0 / (self._mass * self._length**2)
+    length = property(lambda self: self._length)
+    mass = property(lambda self: self._mass)
+    gravity = property(lambda self: self._gravity)
+    torques = property(lambda self: self._torques, doc="N m per action; None if ``continuous``.")
+    continuous = property(lambda self: self._torques is None)
+    version = property(lambda self: self._version)
+    # θ̈ per unit sin θ, 3g/(2l) (1/s²), and per N m, 3/(m l²) = 1 / inertia (1/(kg m²))
+    gravity_coefficient = property(lambda self: 3 * self._gravity / (2 * self._length))
+    torque_coefficient = property(lambda self: 3.0 / (self._mass * self._length**2))
 
     def _checked_action(self, action):
         """The torque u (N m) of ``action``: ``torques[action]``, or ``action[0]`` if continuous."""
@@ -541,9 +264,10 @@ class Pendulum(_Env):
         theta, theta_dot = state
         u = _clip(torque, -self.max_torque, self.max_torque)
         wrapped = (theta + math.pi) % (2.0 * math.pi) - math.pi          # in [-π, π)
-        # squares as ** (libm pow), as Gymnasium's Pendulum: x * x can differ in the last bit
-        cost = wrapped**2 + self.speed_cost * theta_dot**2 + self.torque_cost * u**2
-        theta_acc = self.gravity_coefficient * math.sin(theta) + self.torque_coefficient * u
+        # squares as ** (libm pow), as Gymnasium's Pendulum: x * x can differ in the last bit;
+        # float(...): a float32 u makes its two terms float32, as in Gymnasium (else a no-op)
+        cost = wrapped**2 + self.speed_cost * theta_dot**2 + float(self.torque_cost * u**2)
+        theta_acc = self.gravity_coefficient * math.sin(theta) + float(self.torque_coefficient * u)
         free_theta_dot = theta_dot + theta_acc * self.dt                  # before the clip
         new_theta_dot = _clip(free_theta_dot, -self.max_speed, self.max_speed)
         # v1 moves the angle with the clipped speed, v0 (old gym) with the unclipped one
@@ -551,16 +275,16 @@ class Pendulum(_Env):
         return (new_theta, new_theta_dot), -cost, False
 
     @staticmethod
-    def _observe(state):
-        theta, theta_dot = state
-        return np.array((math.cos(theta), math.sin(theta), theta_dot))
+    def _observe(state):   # (θ, θ̇) -> (cos θ, sin θ, θ̇)
+        return np.array((math.cos(state[0]), math.sin(state[0]), state[1]))
 
     @staticmethod
     def _start_box(options):
         half = _reset_bounds(options, {"x_init": math.pi, "y_init": 1.0})
-        for key, value in half.items():
-            if value < 0:
-                raise ValueError(f"options[{key!r}] must be a half-width >= 0, got {value!r}")
+        for key, value in half.items():     # uniform needs a finite width 2 * value
+            if not 0 <= value <= sys.float_info.max / 2:
+                raise ValueError(f"options[{key!r}] must be a half-width >= 0 and <= "
+                                 f"{sys.float_info.max / 2} (rad or rad/s), got {value!r}")
         high = np.array([half["x_init"], half["y_init"]])
         return -high, high
 
@@ -569,7 +293,8 @@ class Pendulum(_Env):
         4-point dot) in matplotlib Axes ``ax``, in metres, 1.2 l around the pivot; return
         ``pose(obs)``, which moves the drawing to observation ``obs`` and returns its artists."""
         reach = 1.2 * self._length
-        self._frame(ax, (-reach, reach), (-reach, reach))
+        ax.set(xlim=(-reach, reach), ylim=(-reach, reach), aspect="equal")   # metres, blank
+        ax.set_axis_off()
         rod, = ax.plot([], [], "-", color="C0", lw=4, solid_capstyle="round")
         ax.plot([0.0], [0.0], "o", color="0.3", ms=4)                   # the pivot
 
@@ -583,15 +308,14 @@ class Pendulum(_Env):
 class CartPole(_Env):
     r"""Cart-pole balancing (Barto, Sutton & Anderson [14]; Gym/Gymnasium CartPole [12, 13]).
 
-    A pole is hinged on a cart moving on a frictionless track; pushing the cart left or
-    right must keep the pole upright and the cart on the track. θ = 0 is upright, positive
-    θ leans towards +x.
-
-    Observation = ``state`` (float64; Gymnasium: float32), bounds as Gymnasium's: x (m) ±4.8,
-    ẋ (m/s) ±inf, θ (rad) ±0.419, θ̇ (rad/s) ±inf (twice the termination limits).
-    Actions: ``Discrete(2)``, 0 pushes the cart with F = -10 N, 1 with F = +10 N.
-    Dynamics, with l the HALF pole length, M = m_c + m_p (``total_mass``) and m_p l
-    (``polemass_length``), both computed from the parameters on every step:
+    A pole is hinged on a cart moving on a frictionless track; pushing the cart left or right
+    must keep the pole upright and the cart on the track. θ = 0 is upright, positive θ leans
+    towards +x. Observation = ``state``, bounds as Gymnasium's: x (m) ±4.8, ẋ (m/s) ±inf, θ
+    (rad) ±0.419, θ̇ (rad/s) ±inf (twice the termination limits). Actions: ``Discrete(2)``, 0
+    pushes the cart with F = -10 N, 1 with F = +10 N. Dynamics, with l the HALF pole length,
+    M = m_c + m_p (``total_mass``) and m_p l (``polemass_length``), both computed from the
+    parameters on every step (Gymnasium's ``CartPoleEnv`` caches them in ``__init__``, so
+    assigning its ``masscart`` later changes nothing):
 
     .. math::
 
@@ -599,9 +323,8 @@ class CartPole(_Env):
         \ddot\theta = \frac{g\sin\theta - t\cos\theta}{l\,(4/3 - m_p\cos^2\theta / M)},
         \quad \ddot x = t - \frac{m_p l\,\ddot\theta\cos\theta}{M};
 
-    explicit Euler, tau = 0.02 s, positions with the OLD velocities: x += tau ẋ,
-    ẋ += tau ẍ, θ += tau θ̇, θ̇ += tau θ̈.
-    Reward: 1.0 on every step, the terminating one included (return = episode length).
+    explicit Euler, tau = 0.02 s, positions with the OLD velocities: x += tau ẋ, ẋ += tau ẍ,
+    θ += tau θ̇, θ̇ += tau θ̈. Reward: 1.0 on every step, the terminating one included.
     Start: (x, ẋ, θ, θ̇) ~ U(low, high)⁴; low = -0.05, high = 0.05 unless
     ``reset(options=...)`` gives them, as in Gymnasium. End: terminated when |x| > 2.4 or
     |θ| > 12° (strict, new state); truncated at ``max_steps`` (CartPole-v0, the paper's: 200).
@@ -610,12 +333,10 @@ class CartPole(_Env):
         length : float, default 0.5 -- HALF the pole length l (m), pivot to centre of mass
             (Gymnasium's ``length``). Paper: agent 0.5, experts 0.1, 0.3, 1.2, 1.5, 2.0.
         masscart, masspole : float, default 1.0, 0.1 -- cart mass m_c (Table 1 varies it),
-            pole mass m_p (kg). gravity : float, default 9.8 -- g (m/s²).
-        max_steps, render_mode : as for ``Pendulum``.
+            pole mass m_p (kg). gravity : float, default 9.8 -- g (m/s²). Others: as Pendulum's.
 
-    Gymnasium's ``CartPoleEnv`` caches ``total_mass`` and ``polemass_length`` in ``__init__``,
-    so assigning its ``masscart`` later changes nothing. With ``masscart=0.001`` (a paper
-    expert) one push from rest changes θ̇ by 11.5 rad/s; from rest every episode ends at step 2.
+    With ``masscart=0.001`` (a paper expert) one push from rest changes θ̇ by 11.5 rad/s; from
+    rest every episode ends at step 2.
 
     >>> env = CartPole(masscart=0.001)
     >>> env.state = (0.0, 0.0, 0.0, 0.0)
@@ -644,32 +365,12 @@ class CartPole(_Env):
         high = [2 * self.x_threshold, math.inf, 2 * self.theta_threshold_radians, math.inf]
         self.observation_space = Box(-np.array(high), high)
 
-    @property
-    def length(self):
-        return self._length
-
-    @property
-    def masscart(self):
-        return self._masscart
-
-    @property
-    def masspole(self):
-        return self._masspole
-
-    @property
-    def gravity(self):
-        """Gravitational acceleration g (m/s²)."""
-        return self._gravity
-
-    @property
-    def total_mass(self):
-        """M = m_c + m_p."""
-        return self._masspole + self._masscart
-
-    @property
-    def polemass_length(self):
-        """m_p l (kg m)."""
-        return self._masspole * self._length
+    length = property(lambda self: self._length)
+    masscart = property(lambda self: self._masscart)
+    masspole = property(lambda self: self._masspole)
+    gravity = property(lambda self: self._gravity, doc="Gravitational acceleration g (m/s²).")
+    total_mass = property(lambda self: self._masspole + self._masscart, doc="M = m_c + m_p.")
+    polemass_length = property(lambda self: self._masspole * self._length, doc="m_p l (kg m).")
 
     def _transition(self, state, action):
         x, x_dot, theta, theta_dot = state
@@ -694,8 +395,9 @@ class CartPole(_Env):
     @staticmethod
     def _start_box(options):
         box = _reset_bounds(options, {"low": -0.05, "high": 0.05})
-        if box["low"] > box["high"]:
-            raise ValueError(f"options['low'] must be <= options['high'], got {box}")
+        if not box["low"] <= box["high"] or not math.isfinite(box["high"] - box["low"]):
+            raise ValueError(f"options['low'] must be <= options['high'], with a finite width "
+                             f"high - low for the uniform draw, got {box}")
         return box["low"], box["high"]
 
     def draw(self, ax):
@@ -704,8 +406,9 @@ class CartPole(_Env):
         ends) in matplotlib Axes ``ax``, in metres: x within ±1.2 ``x_threshold``, y from
         -0.3 to 2.2 l. Return ``pose(obs)``, which moves the drawing to observation ``obs``."""
         from matplotlib.patches import Rectangle
-        self._frame(ax, (-1.2 * self.x_threshold, 1.2 * self.x_threshold),
-                    (-0.3, 2.2 * self._length))
+        ax.set(xlim=(-1.2 * self.x_threshold, 1.2 * self.x_threshold),
+               ylim=(-0.3, 2.2 * self._length), aspect="equal")          # metres, blank
+        ax.set_axis_off()
         ax.axhline(0.0, ls="-", color="0.6", lw=0.8, solid_capstyle="butt")
         cart = ax.add_patch(Rectangle((-0.2, -0.12), 0.4, 0.24, color="k"))
         pole, = ax.plot([], [], "-", color="C0", lw=4, solid_capstyle="round")
@@ -719,7 +422,7 @@ class CartPole(_Env):
         return pose
 
 
-# ---- Construction by name, the paper's experts, and Gymnasium's registry ----
+# ---- Construction by name and the paper's experts ----
 def make(name, **params):
     """``Pendulum`` or ``CartPole`` by name, built with constructor keywords ``params``.
 
@@ -731,16 +434,6 @@ def make(name, **params):
         raise ValueError(f"name must be one of {tuple(classes)}, got {name!r}")
     _check_keywords(classes[name], params)
     return classes[name](**params)
-
-
-def _check_keywords(cls, params):
-    """Refuse a keyword that ``cls`` does not take, naming the ones it does."""
-    accepted = tuple(inspect.signature(cls).parameters)
-    for key in params:
-        if key not in accepted:
-            close = " or ".join(difflib.get_close_matches(key, accepted, n=2))
-            raise TypeError(f"{cls.__name__} got an unexpected keyword argument {key!r}"
-                            f"{f' (did you mean {close}?)' if close else ''}; it takes {accepted}")
 
 
 def expert_params(name, varied):
@@ -759,84 +452,199 @@ def expert_params(name, varied):
     return tuple({**table["agent"], varied: value} for value in table["experts"][varied])
 
 
-GYMNASIUM_IDS = {
-    "smmotil/CartPole-v1": (CartPole, {}, 500, 475.0),
-    "smmotil/Pendulum-v0": (Pendulum, {"version": "v0"}, 200, None),
-    "smmotil/Pendulum-v1": (Pendulum, {"version": "v1"}, 200, None),
-}
-"""Gymnasium id -> (class, constructor keywords, TimeLimit steps, reward threshold), the
-values of Gymnasium's CartPole-v1, Pendulum-v1 and gym's Pendulum-v0."""
+# ---- Input checks: an error names the argument, what was expected and what was given ----
+def _check_keywords(cls, params):
+    """Refuse a keyword that ``cls`` does not take, naming the ones it does."""
+    accepted = tuple(inspect.signature(cls).parameters)
+    for key in params:
+        if key not in accepted:
+            raise TypeError(f"{cls.__name__} got an unexpected keyword argument {key!r}; it "
+                            f"takes {accepted}")
 
 
-def _gymnasium_class(base):
-    """``base`` and ``gymnasium.Env``, with Gymnasium's spaces (the same sets, float64 boxes)."""
+def _finite(name, value, minimum, what):
+    """``float(value)`` of a finite real number (int, float or NumPy; not bool) > ``minimum``."""
+    if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be {what}, got {value!r} of type {type(value).__name__}")
+    if not math.isfinite(value) or (minimum is not None and value <= minimum):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return float(value)
+
+
+def _check_int(name, value, minimum):
+    """``int(value)`` of an integer >= ``minimum`` (bools refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer >= {minimum}, "
+                        f"got {value!r} of type {type(value).__name__}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _finite_floats(name, value, labels=None):
+    """``value`` as a tuple of finite floats, one per name in ``labels`` (else non-empty)."""
+    what = f"{name} must be a {'non-empty' if labels is None else f'length-{len(labels)}'} sequence"
+    items = value.tolist() if isinstance(value, np.ndarray) else value
+    if isinstance(items, (str, bytes)) or not hasattr(items, "__len__"):
+        raise TypeError(f"{what}, got {value!r} of type {type(value).__name__}")
+    labels = labels or [f"{name}[{i}]" for i in range(len(items))]
+    if len(items) != len(labels) or not items:
+        raise ValueError(f"{what}, got {len(items)} values: {value!r}")
+    return tuple(_finite(label, x, None, "a finite number") for label, x in zip(labels, items))
+
+
+def _checked_action(action, n, start):
+    """``action`` as an int in ``range(start, start + n)``, by Gymnasium's ``Discrete.contains``
+    rule: a Python int (``True`` is 1, as in Python), a NumPy integer scalar or 0-d array."""
+    if not isinstance(action, int) and not (isinstance(action, (np.generic, np.ndarray))
+                                            and action.shape == () and action.dtype.kind in "iu"):
+        raise TypeError(f"action must be an integer in {range(start, start + n)}, got "
+                        f"{action!r} of type {type(action).__name__}")
+    if not start <= action < start + n:
+        raise ValueError(f"action must be an integer in {range(start, start + n)}, got {action!r}")
+    return operator.index(action)
+
+
+def _checked_torque(action, bound):
+    """A continuous action's torque ``np.clip``-ed to ±``bound`` as in Gymnasium (float32 kept)."""
+    x = np.asarray(action)
+    what = f"action must be a shape-(1,) array of one finite torque (N m; clipped to ±{bound})"
+    if x.dtype.kind not in "iuf" or not np.can_cast(x.dtype, np.float64):
+        raise TypeError(f"{what}, got {action!r} of type {type(action).__name__}")
+    if x.shape != (1,) or not np.isfinite(x[0]):
+        raise ValueError(f"{what}, got {action!r}")
+    u = np.clip(x, -bound, bound)[0]
+    return float(u) if u.dtype == np.float64 else u
+
+
+def _check_derived(env, derived):
+    """Refuse parameters whose derived quantities (a property -> its arguments) are 0 or inf."""
+    for quantity, args in derived.items():
+        try:
+            value = getattr(env, quantity)
+        except (ZeroDivisionError, OverflowError):   # a product of them left float64's range
+            value = math.nan
+        if not math.isfinite(value) or value == 0.0:
+            given = ", ".join(f"{arg}={getattr(env, arg)!r}" for arg in args)
+            raise ValueError(f"{given} give {quantity} = {value!r}; expected parameters whose "
+                             f"{quantity} is a finite non-zero float64")
+
+
+def _reset_bounds(options, defaults):
+    """``defaults`` (name -> float) updated from ``options``, None or a dict of finite numbers."""
+    if options is None:
+        return dict(defaults)
+    if not isinstance(options, dict):
+        raise TypeError(f"options must be None or a dict with keys from {tuple(defaults)}, "
+                        f"got {options!r} of type {type(options).__name__}")
+    unknown = [key for key in options if key not in defaults]
+    if unknown:
+        raise ValueError(f"options must have keys from {tuple(defaults)}, got {unknown!r}")
+    return {key: _finite(f"options[{key!r}]", options.get(key, default), None, "a finite number")
+            for key, default in defaults.items()}
+
+
+def _clip(x, low, high):   # np.clip for one Python float, 5 times faster than min(max(...))
+    return low if x < low else high if x > high else x
+
+
+def _generator(seed):
+    """``(np.random.default_rng(seed), seed)``, for None an OS-entropy seed (Gymnasium's way)."""
+    sequence = np.random.SeedSequence(None if seed is None else _check_int("seed", seed, 0))
+    return np.random.Generator(np.random.PCG64(sequence)), sequence.entropy
+
+
+# ---- Spaces: what the envs' users and dqn_numpy read (the Gymnasium classes use Gymnasium's) ----
+class Discrete:
+    """The actions {start, ..., start + n - 1}, as Gymnasium's ``spaces.Discrete(n, start=0)``;
+    ``sample`` gives Gymnasium's samples for the same ``seed``, as Python ints.
+
+    >>> space = Discrete(5)
+    >>> space.seed(0), [space.sample() for _ in range(6)], space
+    (0, [4, 3, 2, 1, 1, 0], Discrete(5))
+    """
+
+    def __init__(self, n, start=0):
+        self.n, self.start = _check_int("n", n, 1), _check_int("start", start, -sys.maxsize)
+        self.shape, self.dtype, self.np_random = (), np.dtype(np.int64), _generator(None)[0]
+
+    def seed(self, seed=None):
+        """Re-seed ``sample`` (``reset`` does not); return the seed, None: one from OS entropy."""
+        self.np_random, used = _generator(seed)
+        return used
+
+    def sample(self):
+        """A uniformly drawn element, as a Python int."""
+        return self.start + int(self.np_random.integers(self.n))
+
+    def __repr__(self):
+        return f"Discrete({self.n}{f', start={self.start}' if self.start else ''})"
+
+
+class Box:
+    """The float64 box ``low <= x <= high``, as Gymnasium's ``spaces.Box(low, high, dtype=float)``.
+
+    >>> Box([-1.0, -math.inf], [1.0, math.inf])
+    Box([ -1. -inf], [ 1. inf], (2,), float64)
+    """
+
+    def __init__(self, low, high):
+        self.low, self.high = np.array(low, dtype=float), np.array(high, dtype=float)
+        if self.low.ndim != 1 or self.low.shape != self.high.shape or not np.all(
+                self.low <= self.high):   # False for a NaN bound
+            raise ValueError(f"low and high must be vectors of one length with low <= high "
+                             f"(no NaN), got low={low!r}, high={high!r}")
+        self.shape, self.dtype = self.high.shape, np.dtype(np.float64)
+
+    def __repr__(self):
+        return f"Box({self.low}, {self.high}, {self.shape}, {self.dtype})"
+
+
+# ---- Rendering helpers (matplotlib, imported only when something is drawn) ----
+def _new_figure(render_mode, frame_size):
+    """A ``frame_size``-pixel figure: a pyplot window for "human", else on an Agg canvas."""
+    size = (frame_size[0] / 100, frame_size[1] / 100)   # inches at 100 dpi
+    if render_mode != "human":
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        return FigureCanvasAgg(Figure(figsize=size, dpi=100)).figure
+    import matplotlib.pyplot as plt
+    figure = plt.figure(figsize=size, dpi=100)
+    if figure.canvas.required_interactive_framework is None:
+        warnings.warn(f"render_mode='human' shows no window: the matplotlib backend "
+                      f"{plt.get_backend()!r} has none (no display?)", stacklevel=3)
+    return figure
+
+
+# ---- Gymnasium: the same envs as gymnasium.Env classes, registered (Gymnasium installed) ----
+try:
     import gymnasium
+except ImportError:     # numpy alone: no Gymnasium classes, the rest of the file works
+    gymnasium = None
+if gymnasium is not None:
+    def _gymnasium_spaces(env):   # the same sets, float64 boxes
+        return [gymnasium.spaces.Discrete(s.n, start=s.start) if isinstance(s, Discrete)
+                else gymnasium.spaces.Box(s.low, s.high, dtype=np.float64)
+                for s in (env.action_space, env.observation_space)]
 
-    def space(ours):
-        if isinstance(ours, Discrete):
-            return gymnasium.spaces.Discrete(ours.n, start=ours.start)
-        return gymnasium.spaces.Box(ours.low, ours.high, dtype=np.float64)
-
-    class GymnasiumEnv(base, gymnasium.Env):
+    class GymnasiumPendulum(Pendulum, gymnasium.Env):
+        """``Pendulum`` as a ``gymnasium.Env``, with Gymnasium's spaces."""
         def __init__(self, **params):
-            _check_keywords(base, params)
+            _check_keywords(Pendulum, params)
             super().__init__(**params)
-            self.action_space, self.observation_space = map(
-                space, (self.action_space, self.observation_space))
-    GymnasiumEnv.__name__ = GymnasiumEnv.__qualname__ = f"Gymnasium{base.__name__}"
-    GymnasiumEnv.__doc__ = base.__doc__
-    return GymnasiumEnv
+            self.action_space, self.observation_space = _gymnasium_spaces(self)
 
+    class GymnasiumCartPole(CartPole, gymnasium.Env):
+        """``CartPole`` as a ``gymnasium.Env``, with Gymnasium's spaces."""
+        def __init__(self, **params):
+            _check_keywords(CartPole, params)
+            super().__init__(**params)
+            self.action_space, self.observation_space = _gymnasium_spaces(self)
 
-def __getattr__(name):
-    """``GymnasiumPendulum`` and ``GymnasiumCartPole``, the registered classes, are made on first
-    use (PEP 562's module ``__getattr__``): importing this file does not import Gymnasium, and
-    pickle and the registry's string entry points find them by name."""
-    bases = {"GymnasiumPendulum": Pendulum, "GymnasiumCartPole": CartPole}
-    if name not in bases:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    cls = globals()[name] = _gymnasium_class(bases[name])
-    return cls
-
-
-def register_gymnasium():
-    """Register ``GYMNASIUM_IDS`` with Gymnasium, entry points ``"envs:GymnasiumPendulum"`` and
-    ``"envs:GymnasiumCartPole"``; TimeLimit truncates (``max_steps=None``). It runs by itself
-    once both this file and Gymnasium are imported, in either order; again, it does nothing."""
-    import gymnasium
-    for env_id, (base, params, steps, threshold) in GYMNASIUM_IDS.items():
-        if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point=f"{__name__}:Gymnasium{base.__name__}",
-                               max_episode_steps=steps, reward_threshold=threshold,
-                               kwargs={**params, "max_steps": None})
-
-
-class _RegisterOnGymnasiumImport:
-    """A finder on ``sys.meta_path`` that waits for ``import gymnasium``. Then it removes itself,
-    finds Gymnasium with the usual finders and stands in as the loader of its spec, so that
-    ``register_gymnasium()`` runs right after Gymnasium's own module has run. (Without it,
-    ``import envs`` then ``gymnasium.make("envs:...")`` would fail: the ``envs:`` prefix only
-    imports this file, which does nothing when it is imported already.)"""
-
-    def find_spec(self, name, path=None, target=None):
-        if name != "gymnasium":
-            return None                         # every other import: the usual finders
-        sys.meta_path.remove(self)              # once; and find_spec below must skip it
-        spec = importlib.util.find_spec(name)
-        if spec is not None and spec.loader is not None:
-            self.loader, spec.loader = spec.loader, self
-        return spec
-
-    def create_module(self, spec):
-        return self.loader.create_module(spec)
-
-    def exec_module(self, module):
-        module.__spec__.loader = module.__loader__ = self.loader   # Gymnasium's, as usual
-        self.loader.exec_module(module)         # runs gymnasium/__init__.py
-        register_gymnasium()
-
-
-if "gymnasium" in sys.modules:    # imported already (gymnasium.make("envs:...") has)
-    register_gymnasium()
-else:                             # or when it is, later
-    sys.meta_path.insert(0, _RegisterOnGymnasiumImport())
+    # the limits of Gymnasium's CartPole-v1, Pendulum-v1 and gym's Pendulum-v0 (by TimeLimit)
+    gymnasium.register("smmotil/CartPole-v1", entry_point=f"{__name__}:GymnasiumCartPole",
+                       max_episode_steps=500, reward_threshold=475.0, kwargs={"max_steps": None})
+    gymnasium.register("smmotil/Pendulum-v0", entry_point=f"{__name__}:GymnasiumPendulum",
+                       max_episode_steps=200, kwargs={"version": "v0", "max_steps": None})
+    gymnasium.register("smmotil/Pendulum-v1", entry_point=f"{__name__}:GymnasiumPendulum",
+                       max_episode_steps=200, kwargs={"version": "v1", "max_steps": None})

@@ -1,22 +1,30 @@
 """Tests of envs.py: agreement with Gymnasium step by step, Gymnasium's checker, registry and
-wrappers, spaces, seeding, episode ends, rendering and bad input."""
+wrappers, spaces, seeding, episode ends, rendering and bad input. Copied beside envs.py, it runs
+with numpy and pytest alone: what needs Gymnasium or matplotlib skips, saying why."""
 
 import math
+import pathlib
 import re
+import shutil
 import subprocess
 import sys
 import warnings
 
-import matplotlib
-import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 import envs
 from envs import CartPole, PAPER_EXPERTS, Pendulum, expert_params, make
 
+try:
+    import matplotlib
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+except ImportError:
+    matplotlib = None
+needs_matplotlib = pytest.mark.skipif(
+    matplotlib is None, reason="matplotlib draws the frames of render() (pip install matplotlib)")
 GYM_REASON = "gymnasium is the test-only oracle for the physics (pip install gymnasium)"
 TOL = 1e-9
 WIDE_TORQUES = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)   # beyond ±2: the actuator clip acts
@@ -44,7 +52,7 @@ def started(name, **params):
 
 
 def gymnasium():
-    # the import registers the ids: envs, imported above, waits for gymnasium to be imported
+    # envs, imported above, has imported gymnasium (if installed) and registered the ids
     return pytest.importorskip("gymnasium", reason=GYM_REASON)
 
 
@@ -170,49 +178,25 @@ def test_reset_starts_and_observation_bounds_equal_gymnasiums(name, options):
 
 
 # ---- Spaces ----
-def test_space_samples_for_the_same_seed_and_contains_equal_gymnasiums():
+def test_discrete_samples_equal_gymnasiums_for_the_same_seed():
     gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
-    inf = math.inf   # Box coordinates bounded, unbounded, bounded below only, above only
-    low = [-1.0, 2.0, -inf, -inf, 0.5, 0.0, -3.0, -inf, -inf, -inf, -inf]
-    high = [1.0, 3.0, inf, inf, inf, inf, inf, 2.0, 0.0, -1.0, 5.0]
     for ours, theirs in ((envs.Discrete(5), gym.spaces.Discrete(5)),
-                         (envs.Discrete(3, start=-1), gym.spaces.Discrete(3, start=-1)),
-                         (envs.Box(low, high), gym.spaces.Box(np.array(low), np.array(high),
-                                                              dtype=np.float64))):
+                         (envs.Discrete(3, start=-1), gym.spaces.Discrete(3, start=-1))):
         assert ours.seed(42) == theirs.seed(42) == 42
-        for _ in range(50):
-            np.testing.assert_array_equal(ours.sample(), theirs.sample())
-    samples = np.array([ours.sample() for _ in range(500)])
-    assert all(ours.contains(x) for x in samples) and samples[:, 0].min() < -0.9
-    for x in [0, 1, True, np.int64(1), np.array(1), np.uint8(0), 2, -1, 1.0, np.bool_(True),
-              "1", None, np.array([1]), np.float64(1.0)]:
-        assert envs.Discrete(2).contains(x) == gym.spaces.Discrete(2).contains(x), x
-        assert envs.Discrete(3, start=-1).contains(x) == gym.spaces.Discrete(
-            3, start=-1).contains(x), x
-    ours = envs.Box([-1.0, 0.0], [1.0, 1.0])
-    theirs = gym.spaces.Box(np.array([-1.0, 0.0]), np.array([1.0, 1.0]), dtype=np.float64)
-    for x in [[0.0, 0.5], np.zeros(2), np.zeros(2, np.float32), [0, 0], [2.0, 0.0], [0.0],
-              np.zeros(3), "ab", [None, 0.0], ["0.5", "1"], np.zeros(2, complex)]:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")      # Gymnasium warns when it casts a list
-            assert ours.contains(x) == theirs.contains(x), x
+        assert [ours.sample() for _ in range(200)] == [int(theirs.sample()) for _ in range(200)]
 
 
-def test_spaces_attributes_equality_and_repr():
+def test_spaces_attributes_and_repr():
     space = envs.Discrete(3, start=-1)
     assert (space.n, space.start, space.shape, space.dtype) == (3, -1, (), np.int64)
     assert repr(space) == "Discrete(3, start=-1)" and repr(envs.Discrete(2)) == "Discrete(2)"
-    assert space == envs.Discrete(3, start=-1) != envs.Discrete(3) != envs.Discrete(1)   # n >= 1
     box = CartPole().observation_space
     assert repr(box).startswith("Box([-4.8 ") and repr(box).endswith("inf], (4,), float64)")
-    assert box == CartPole().observation_space != Pendulum().observation_space
-    others = (envs.Box(box.low, box.high * 2), envs.Box(box.low * 2, box.high), box.low.tolist(),
-              envs.Box(np.append(box.low, 0.0), np.append(box.high, 0.0)))
-    assert all(box != other for other in others) and envs.Discrete(2) != 2
-    box = envs.Box([0, -1], [1, 2])   # integer bounds become float64; the box is closed
+    assert (box.shape, box.dtype) == ((4,), np.float64) and box.high[0] == 4.8
+    box = envs.Box([0, -1], [1, 2])   # integer bounds become float64
     assert (box.low.dtype, box.high.dtype, box.dtype, box.shape) == (np.float64,) * 3 + ((2,),)
-    assert box.contains(box.low) and box.contains(box.high) and box.contains([0.5, 0.0])
-    assert not box.contains([0.5, 2.5]) and not box.contains([-0.1, 0.0])
+    assert box.low.tolist() == [0.0, -1.0] and box.high.tolist() == [1.0, 2.0]
+    assert envs.Box([1.0], [1.0]).shape == (1,)          # a point is a box
 
 
 def test_space_seed_returns_the_seed_none_draws_one_and_samples_repeat():
@@ -230,35 +214,49 @@ def test_space_seed_returns_the_seed_none_draws_one_and_samples_repeat():
         assert sorted(set(first)) == list(range(n)) and {type(a) for a in first} == {int}
 
 
-def test_step_accepts_exactly_the_actions_action_space_contains_as_ints():
+# Gymnasium's Discrete.contains rule, which step follows: a Python int (True is 1), a NumPy
+# integer scalar or 0-d integer array, in range; not a float, bool_, string, None or 1-d array
+ACTIONS = [(0, True), (4, True), (np.int64(2), True), (np.uint8(0), True), (np.array(3), True),
+           (True, True), (-1, False), (5, False), (1.0, False), (np.bool_(True), False),
+           ("1", False), (None, False), (np.float64(1.0), False), (np.array([1]), False)]
+
+
+def test_step_accepts_exactly_the_integer_actions_in_range_as_ints():
     env, plain = Pendulum(), Pendulum()
-    for action in (0, 4, np.int64(2), np.array(3), True, -1, 5, 1.0, np.bool_(True), "1", None):
+    for action, accepted in ACTIONS:
         env.state = plain.state = (1.0, 0.5)
         try:
             obs, reward = env.step(action)[:2]
         except (TypeError, ValueError):   # refused: the episode did not advance
-            assert not env.action_space.contains(action), action
+            assert not accepted, action
             assert env.state == (1.0, 0.5) and env.elapsed_steps == 0
             continue
-        assert env.action_space.contains(action), action
+        assert accepted, action
         plain_obs, plain_reward = plain.step(int(action))[:2]   # as the same Python int
         assert obs.tolist() == plain_obs.tolist() and reward == plain_reward
+
+
+def test_the_actions_step_accepts_are_those_gymnasiums_discrete_contains():
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    for action, accepted in ACTIONS:
+        assert gym.spaces.Discrete(5).contains(action) == accepted, action
 
 
 @pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
 def test_observations_stay_in_the_space_and_rewards_in_their_bounds(name):
     env, space = make(name), make(name).observation_space
     obs, _ = env.reset(seed=0)
-    inside, rewards = [space.contains(obs)], []
+    observations, rewards = [obs], []
     for t in range(400):   # Pendulum: bang-bang pumps |θ̇| to the ±8 clip
         obs, reward, terminated, truncated, _ = env.step(
             (4 if obs[2] >= 0 else 0) if name == "Pendulum" else t % 2)
-        inside, rewards = inside + [space.contains(obs)], rewards + [reward]
+        observations, rewards = observations + [obs], rewards + [reward]
         obs = env.reset()[0] if terminated or truncated else obs
-    assert all(inside) and len(inside) == 401
+    observations = np.array(observations)
+    assert observations.shape == (401,) + space.shape and observations.dtype == space.dtype
+    assert np.all(space.low <= observations) and np.all(observations <= space.high)
     assert all(REWARD_MIN <= r <= 0.0 if name == "Pendulum" else r == 1.0 for r in rewards)
-    outside = np.where(np.isfinite(space.high), space.high * 1.001, 0.0)
-    assert not space.contains(outside) and not space.contains(-outside)
+    assert name == "CartPole" or np.abs(observations[:, 2]).max() == 8.0   # the speed clip
 
 
 def test_pendulum_rewards_reach_both_bounds():
@@ -280,6 +278,7 @@ def test_pendulum_reward_equals_gymnasiums_bit_for_bit_at_any_angle():
 
 
 # ---- A real gymnasium.Env: gymnasium.make, check_env, the registry, wrappers ----
+@needs_matplotlib   # check_env renders in each of the render modes
 @pytest.mark.parametrize("env_id", IDS)
 def test_gymnasium_check_env_passes_with_only_the_infinite_bound_warnings(env_id):
     gym = gymnasium()
@@ -327,6 +326,7 @@ def test_gymnasium_make_builds_a_gymnasium_env_equal_to_envs_make(env_id, params
     assert name == "Pendulum" or any(row[-2] for row in ours)
 
 
+@needs_matplotlib
 def test_gymnasium_wrappers_record_return_truncate_and_collect_frames():
     gym = gymnasium()
     env = gym.wrappers.RenderCollection(gym.wrappers.RecordEpisodeStatistics(
@@ -341,16 +341,8 @@ def test_gymnasium_wrappers_record_return_truncate_and_collect_frames():
     assert len(frames) == 8 and frames[0].shape == (500, 500, 3) and frames[0].dtype == np.uint8
 
 
-def test_register_gymnasium_registers_the_ids_once_with_gymnasiums_limits_and_spaces():
+def test_importing_envs_registers_the_three_ids_with_gymnasiums_limits_and_spaces():
     gym = gymnasium()
-    spec = gym.spec(IDS[0])
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        envs.register_gymnasium()              # again: no warning, the registration stays
-    assert gym.spec(IDS[0]) is spec
-    for env_id in IDS:
-        del gym.registry[env_id]               # registered again below, from scratch
-    envs.register_gymnasium()
     assert [(s.entry_point, s.max_episode_steps, s.reward_threshold, s.kwargs)
             for s in map(gym.spec, IDS)] == [
         ("envs:GymnasiumCartPole", 500, 475.0, {"max_steps": None}),
@@ -359,11 +351,12 @@ def test_register_gymnasium_registers_the_ids_once_with_gymnasiums_limits_and_sp
     for env_id, cls in zip(IDS, (CartPole, Pendulum, Pendulum)):
         env, ours = gym.make(env_id).unwrapped, cls()
         assert type(env) is getattr(envs, f"Gymnasium{cls.__name__}")   # a name pickle finds
-        assert (type(env).__qualname__, type(env).__doc__) == (f"Gymnasium{cls.__name__}",
-                                                               cls.__doc__)
+        assert type(env).__qualname__ == f"Gymnasium{cls.__name__}" and isinstance(env, cls)
         assert env.action_space == gym.spaces.Discrete(ours.n_actions)
         assert env.observation_space == gym.spaces.Box(
             ours.observation_space.low, ours.observation_space.high, dtype=np.float64)
+    env = gym.make(IDS[2], continuous=True).unwrapped
+    assert env.action_space == gym.spaces.Box(-2.0, 2.0, (1,), dtype=np.float64)
 
 
 def run_python(code):
@@ -371,9 +364,31 @@ def run_python(code):
                           cwd=envs.__file__.rsplit("/", 1)[0] or ".", timeout=120).stdout
 
 
-def test_import_envs_never_imports_gymnasium():
-    code = "import envs, sys; assert 'gymnasium' not in sys.modules; print(envs.make('CartPole'))"
-    assert run_python(code).startswith("CartPole(length=0.5")
+def test_import_envs_works_with_numpy_alone_doctests_included():
+    code = ("import sys; sys.modules['gymnasium'] = sys.modules['matplotlib'] = None  # absent\n"
+            "import doctest, envs\n"
+            "env = envs.make('CartPole'); env.reset(seed=0); env.step(1)\n"
+            "print(hasattr(envs, 'GymnasiumCartPole'), *doctest.testmod(envs), env)")
+    classes, failed, attempted = run_python(code).split()[:3]
+    assert (classes, failed) == ("False", "0") and int(attempted) >= 12   # every example ran
+
+
+@pytest.mark.slow   # this whole file again, in a fresh interpreter
+def test_copied_beside_envs_py_this_file_runs_with_numpy_and_pytest_alone(tmp_path):
+    for path in (envs.__file__, __file__):
+        shutil.copy(path, tmp_path)
+    # gymnasium and matplotlib made absent before pytest imports this file; this test left out
+    code = ("import sys; sys.modules['gymnasium'] = sys.modules['matplotlib'] = None\n"
+            "import pytest\n"
+            "sys.exit(pytest.main(['-q', '-rs', '-p', 'no:cacheprovider', '-m', 'not slow', '-k',"
+            " 'not runs_with_numpy_and_pytest_alone', '" + pathlib.Path(__file__).name + "']))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=600).stdout
+    tally = out.splitlines()[-1]
+    assert re.search(r"\d+ passed", tally) and re.search(r"\d+ skipped", tally), out
+    assert "failed" not in tally and "error" not in tally, out
+    reasons = [line for line in out.splitlines() if line.startswith("SKIPPED")]
+    assert reasons and all("gymnasium" in r or "matplotlib" in r for r in reasons), reasons
 
 
 def test_gymnasium_make_module_form_imports_and_registers_envs():
@@ -414,6 +429,7 @@ def continue_from(env, n=30):
     return out
 
 
+@needs_matplotlib
 @pytest.mark.parametrize("env_id", IDS + ["continuous"])
 def test_pickled_stepped_env_continues_identically_and_its_spec_serialises(env_id):
     gym = gymnasium()
@@ -430,6 +446,7 @@ def test_pickled_stepped_env_continues_identically_and_its_spec_serialises(env_i
     assert spec == env.spec and gym.make(spec).unwrapped.length == 1.2
 
 
+@needs_matplotlib
 @pytest.mark.parametrize("name", ["Pendulum", "CartPole"])
 def test_plain_envs_pickle_mid_episode_and_continue_identically(name):
     import pickle
@@ -460,17 +477,41 @@ def test_continuous_pendulum_equals_gymnasium_pendulum_v1_bit_for_bit_with_float
                 done = truncated
 
 
-def test_continuous_pendulum_with_float32_torques_rewards_within_1e_9_of_gymnasiums_per_step():
-    pytest.importorskip("gymnasium", reason=GYM_REASON)
-    from gymnasium.envs.classic_control import PendulumEnv
-    ours, theirs, rng = Pendulum(continuous=True), PendulumEnv(), np.random.default_rng(0)
-    theirs.reset(seed=0)
-    gaps = []
-    for theta, theta_dot, u in rng.uniform((-9.0, -8.0, -2.0), (9.0, 8.0, 2.0), (2000, 3)):
-        action = np.array([u], dtype=np.float32)   # Gymnasium rounds its torque terms in float32
-        ours.state, theirs.state = (theta, theta_dot), np.array([theta, theta_dot])
-        gaps.append(abs(ours.step(action)[1] - float(theirs.step(action)[1])))
-    assert 0.0 < max(gaps) < 1e-9
+def test_continuous_pendulum_equals_gymnasium_pendulum_v1_on_out_of_range_and_float32_torques():
+    gym = gymnasium()
+    rng = np.random.default_rng(2)
+    for dtype in (np.float64, np.float32, np.int64):     # NumPy's promotion, as in Gymnasium
+        for ours in (Pendulum(continuous=True), gym.make("smmotil/Pendulum-v1", continuous=True)):
+            theirs, clipped = gym.make("Pendulum-v1"), 0
+            for seed in range(3):
+                assert np.array_equal(ours.reset(seed=seed)[0].astype(np.float32),
+                                      theirs.reset(seed=seed)[0])
+                for t in range(200):            # far out, at the bounds, just beyond them
+                    u = [rng.uniform(-4.0, 4.0), 2.0, -2.0, 2.0000002, 3.0][t % 5]
+                    action = np.array([u], dtype=dtype)
+                    obs, reward, terminated, truncated, _ = ours.step(action)
+                    their_obs, their_reward, *flags, _ = theirs.step(action)
+                    assert reward == their_reward and [terminated, truncated] == flags
+                    assert ours.unwrapped.state == tuple(theirs.unwrapped.state)
+                    assert np.array_equal(obs.astype(np.float32), their_obs)
+                    clipped += abs(float(action[0])) > 2.0
+            assert clipped > 100                          # the clip acted
+
+
+def test_the_continuous_pendulum_clips_as_gymnasium_and_refuses_non_finite_torques():
+    env = started("Pendulum", continuous=True)
+    assert (env.action_space.low.tolist(), env.action_space.high.tolist()) == ([-2.0], [2.0])
+    for beyond, bound in ((3.0, 2.0), (-1e9, -2.0), (np.float32(2.0000002), 2.0)):
+        env.state = (1.0, 0.5)
+        clipped = env.step(np.array([beyond]))
+        env.state = (1.0, 0.5)
+        at_bound = env.step(np.array([bound], dtype=np.asarray(beyond).dtype))
+        assert str(at_bound) == str(clipped)               # the same step as u = ±2
+    env.state = (1.0, 0.5)
+    for torque in (math.nan, math.inf, -math.inf):        # not clipped silently
+        with pytest.raises(ValueError, match=r"\baction\b.*finite"):
+            env.step([torque])
+        assert env.state == (1.0, 0.5) and env.elapsed_steps == 0
 
 
 # ---- Seeding, episodes, state, parameters ----
@@ -497,6 +538,10 @@ def test_env_generator_is_made_on_first_use_and_kept_by_unseeded_resets():
 def test_reset_options_may_give_a_point_and_a_refused_reset_changes_nothing():
     env = CartPole()   # a one-point box is allowed
     assert env.reset(seed=0, options={"low": 0.1, "high": 0.1})[0].tolist() == [0.1] * 4
+    widest = sys.float_info.max / 2       # the widest Pendulum box: its width is still finite
+    assert abs(started("Pendulum").reset(options={"x_init": widest})[0][0]) <= 1.0
+    with pytest.raises(ValueError, match="x_init"):
+        Pendulum().reset(options={"x_init": np.nextafter(widest, math.inf)})
     state, rng = env.state, env.np_random
     with pytest.raises(ValueError):
         env.reset(seed=1, options={"low": 1.0, "high": 0.0})
@@ -620,6 +665,7 @@ def blue_centre(image):
     return columns.mean() / image.shape[1], rows.mean() / image.shape[0]
 
 
+@needs_matplotlib
 def test_render_rgb_array_frames_have_frame_size_and_follow_the_state_once_reset():
     assert Pendulum.frame_size == (500, 500) and CartPole.frame_size == (600, 400)
     others = {"figure.dpi": 40, "figure.figsize": (2.0, 3.0), "lines.linewidth": 9.0,
@@ -652,6 +698,7 @@ def is_gray(color):
     return red == green == blue and 0 < red < 1
 
 
+@needs_matplotlib
 @pytest.mark.parametrize("length, theta", [(0.7, 0.3), (0.4, -2.0)])
 def test_pendulum_draw_puts_the_rod_tip_at_length_from_the_pivot(length, theta):
     ax = Figure().add_subplot()
@@ -664,8 +711,10 @@ def test_pendulum_draw_puts_the_rod_tip_at_length_from_the_pivot(length, theta):
         [[0, 0]], "o", 4)
     assert is_gray(pivot.get_color())
     assert ax.get_xlim() == ax.get_ylim() == pytest.approx((-1.2 * length, 1.2 * length))
+    assert ax.get_aspect() == 1.0 and not ax.axison                  # metres, a blank scene
 
 
+@needs_matplotlib
 @pytest.mark.parametrize("length, x_cart, theta", [(0.3, 1.0, 0.2), (2.0, -0.5, -0.1)])
 def test_cartpole_draw_puts_the_cart_at_x_and_the_pole_tip_2_l_away(length, x_cart, theta):
     ax = Figure().add_subplot()
@@ -681,8 +730,10 @@ def test_cartpole_draw_puts_the_cart_at_x_and_the_pole_tip_2_l_away(length, x_ca
     assert is_gray(track.get_color())
     assert ax.get_xlim() == pytest.approx((-2.88, 2.88))             # ±1.2 x_threshold
     assert ax.get_ylim() == pytest.approx((-0.3, 2.2 * length))
+    assert ax.get_aspect() == 1.0 and not ax.axison                  # metres, a blank scene
 
 
+@needs_matplotlib
 @pytest.mark.parametrize("name, fps", [("Pendulum", 20), ("CartPole", 50)])
 def test_render_human_shows_reset_and_step_in_a_window_close_closes(name, fps, monkeypatch):
     plt.switch_backend("agg")   # made a window backend below: its canvas names its GUI
@@ -705,6 +756,7 @@ def test_render_human_shows_reset_and_step_in_a_window_close_closes(name, fps, m
     plt.close(other)
 
 
+@needs_matplotlib
 def test_render_human_without_a_window_warns_once_and_does_not_wait(monkeypatch):
     plt.switch_backend("agg")   # no display: Agg, whose canvas has no GUI
     pauses = []
@@ -762,6 +814,9 @@ BAD = [  # (call, exception, the argument named, its expectation's key term, the
     ("CartPole().reset(options={'high': nan})", V, "options['high']", "finite", "nan"),
     ("CartPole().reset(options={'low': 0.1, 'high': 0.0})", V, "options['low']",
      "options['high']", "0.1"),
+    ("CartPole().reset(seed=0, options={'low': -1e308, 'high': 1e308})", V, "options", "finite",
+     "1e+308"),
+    ("Pendulum().reset(options={'y_init': 1e308})", V, "options['y_init']", ">= 0", "1e+308"),
     ("Pendulum().reset(options={'low': 0.0})", V, "options", "('x_init', 'y_init')", "'low'"),
     ("Pendulum().reset(options={'x_init': -0.1})", V, "options['x_init']", ">= 0", "-0.1"),
     ("Pendulum().reset(options={'y_init': None})", T, "options['y_init']", "number", "None"),
@@ -769,18 +824,23 @@ BAD = [  # (call, exception, the argument named, its expectation's key term, the
     ("Discrete(2, start=0.5)", T, "start", "integer", "0.5"),
     ("Box([0.0, 1.0], [1.0])", V, "low", "one length", "[1.0]"),
     ("Box([1.0], [0.0])", V, "low", "low <= high", "[1.0]"),
+    ("Box([nan], [1.0])", V, "low", "NaN", "[nan]"), ("Box([0.0], [nan])", V, "high", "NaN", "[nan]"),
     ("Box(0.0, 1.0)", V, "low", "vectors", "0.0"),
     ("setattr(Pendulum(), 'np_random', 3)", T, "np_random", "numpy.random.Generator", "3"),
     ("Pendulum(continuous=1)", T, "continuous", "bool", "1"),
     ("Pendulum(continuous=True, torques=(1.0,))", V, "torques", "continuous=True", "(1.0,)"),
     ("started('Pendulum', continuous=True).step(2.5)", V, "action", "shape-(1,)", "2.5"),
-    ("started('Pendulum', continuous=True).step([2.5])", V, "action", "[-2.0, 2.0]", "[2.5]"),
-    ("started('Pendulum', continuous=True).step([nan])", V, "action", "[-2.0, 2.0]", "[nan]"),
+    ("started('Pendulum', continuous=True).step([2.5, 0.0])", V, "action", "shape-(1,)",
+     "[2.5, 0.0]"),
+    ("started('Pendulum', continuous=True).step([nan])", V, "action", "finite", "[nan]"),
+    ("started('Pendulum', continuous=True).step(np.array([-inf]))", V, "action", "finite", "-inf"),
     ("started('Pendulum', continuous=True).step(['1'])", T, "action", "shape-(1,)", "['1']"),
+    ("started('Pendulum', continuous=True).step([True])", T, "action", "shape-(1,)", "[True]"),
     ("CartPole(masscart=1e308, masspole=1e308)", V, "total_mass", "finite", "masscart=1e+308"),
     ("CartPole(masspole=1e-200, length=1e-200)", V, "polemass_length", "non-zero", "1e-200"),
     ("Pendulum(gravity=1e300, length=1e-10)", V, "gravity_coefficient", "finite", "1e+300"),
     ("Pendulum(mass=1e-10, length=1e-150)", V, "torque_coefficient", "finite", "mass=1e-10"),
+    ("Pendulum(length=1e200)", V, "torque_coefficient", "finite", "length=1e+200"),
 ]
 NAMES = {"Pendulum": Pendulum, "CartPole": CartPole, "make": make, "np": np, "nan": math.nan,
          "inf": math.inf, "expert_params": expert_params, "started": started,
@@ -803,28 +863,18 @@ def test_bad_input_raises_naming_the_argument_what_it_expects_and_the_value_give
         assert says(message, type(eval(given, dict(NAMES))).__name__), message
 
 
-def test_unknown_keyword_names_the_accepted_ones_and_the_closest():
-    for build in (lambda: make("CartPole", mass=1.0), lambda: envs.GymnasiumCartPole(mass=1.0)
-                  if pytest.importorskip("gymnasium", reason=GYM_REASON) else None):
-        with pytest.raises(TypeError, match=r"'mass' \(did you mean mass(cart|pole) or mass(pole|cart)\?\).*"
-                                            r"'length', 'masscart', 'masspole', 'gravity'"):
+def test_an_unknown_keyword_is_refused_naming_it_and_the_accepted_ones():
+    gym = sys.modules.get("gymnasium")   # imported by envs, where installed
+    builds = [lambda: make("CartPole", mass=1.0), lambda: make("Pendulum", g=9.81)]
+    if gym is not None:   # gymnasium.make passes its keywords to the same check
+        builds += [lambda: gym.make("smmotil/CartPole-v1", mass=1.0),
+                   lambda: gym.make("envs:smmotil/Pendulum-v1", g=9.81)]
+    for build in builds:
+        with pytest.raises(TypeError) as raised:
             build()
-
-
-def test_an_unknown_keyword_without_a_close_one_suggests_nothing():
-    with pytest.raises(TypeError, match="'colour'") as raised:
-        make("CartPole", colour="red")
-    assert "did you mean" not in str(raised.value)
-
-
-def test_the_continuous_pendulum_takes_every_torque_of_its_box_and_nothing_beyond():
-    env = started("Pendulum", continuous=True)
-    assert env.action_space == envs.Box([-2.0], [2.0])
-    for u in (-2.0, 0.0, 2.0):                                   # both bounds included
-        env.step([u])
-    for u in (-2.000001, 2.000001):
-        with pytest.raises(ValueError, match="action"):
-            env.step([u])
+        message = str(raised.value)
+        assert says(message, "'mass'") or says(message, "'g'"), message
+        assert "'length'" in message and "'gravity'" in message, message
 
 
 def test_a_step_that_would_give_a_non_finite_state_raises_naming_the_parameters():

@@ -1,6 +1,7 @@
 """Tests of envs.py and dqn_numpy.py with the tools a Gymnasium user already runs:
 Stable-Baselines3's checker, dqn_numpy.train on Gymnasium's action spaces, and the README's
-"With Gymnasium, Stable-Baselines3 and imitation" snippets, run as written."""
+snippets of the envs, the DQN on Gymnasium and "With Gymnasium, Stable-Baselines3 and
+imitation", each run as written, alone, in a fresh interpreter."""
 
 import os
 import pathlib
@@ -13,12 +14,11 @@ import numpy as np
 import pytest
 
 import dqn_numpy
-import envs
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 GYM_REASON = "gymnasium is the test-only oracle for the Gymnasium API (pip install gymnasium)"
 SB3_REASON = "stable-baselines3 runs the README's learner (pip install -r requirements-bench.txt: PyTorch)"
-IDS = list(envs.GYMNASIUM_IDS)
+IDS = ["smmotil/CartPole-v1", "smmotil/Pendulum-v0", "smmotil/Pendulum-v1"]
 TABLE_1 = {"CartPole": {"masscart": 0.001}, "Pendulum": {"length": 1.7}}   # the extreme experts
 
 
@@ -64,23 +64,58 @@ def test_train_drives_a_discrete_space_with_a_start_through_all_its_actions():
     assert len(history["return"]) == 2 and sorted(set(map(int, env.given))) == [-1, 0, 1]
 
 
-def readme_section_code():
-    """The python blocks of the README's Gymnasium section, in order, joined."""
+def readme_snippets(start):
+    """The python blocks of the README from the line starting with ``start`` to the next
+    bold-lead paragraph or section."""
     text = (ROOT / "README.md").read_text()
-    section = text.split("## With Gymnasium, Stable-Baselines3 and imitation\n")[1].split("\n## ")[0]
-    return "\n".join(re.findall(r"```python\n(.*?)```", section, flags=re.S))
+    part = re.split(r"\n(?=\*\*|## )", text.split("\n" + start, 1)[1])[0]
+    return re.findall(r"```python\n(.*?)```", part, flags=re.S)
+
+
+def run_alone(code, timeout):
+    """stdout lines of ``code`` run in a fresh interpreter from the repository's root."""
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, check=True,   # one torch thread: the machine is shared
+                          env={**os.environ, "OMP_NUM_THREADS": "1"}).stdout.splitlines()
+
+
+def test_readme_environments_snippet_runs_alone():
+    (code,) = readme_snippets("**The environments**")
+    env, total = re.fullmatch(r"(CartPole\(.*\)) (\d+\.0)", run_alone(code, 120)[-1]).groups()
+    assert env.startswith("CartPole(length=1.2, ") and 1 <= float(total) <= 200
 
 
 @pytest.mark.slow
-def test_readme_gymnasium_and_stable_baselines3_snippets_run_as_written():
+def test_readme_dqn_on_gymnasium_snippet_runs_alone():
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    (code,) = readme_snippets("**The DQN on any env")
+    last_returns, eval_return = re.fullmatch(r"\[(.*)\] (\S+)", run_alone(code, 600)[-1]).groups()
+    assert len(last_returns.split()) == 10 and 1.0 <= float(eval_return) <= 200.0
+
+
+def test_readme_gymnasium_snippet_runs_alone():
+    pytest.importorskip("gymnasium", reason=GYM_REASON)
+    code = readme_snippets("## With Gymnasium, Stable-Baselines3 and imitation")[0]
+    assert "check_env(" in code and run_alone(code, 120)[-1] == "1.0 (400, 600, 3)"
+
+
+@pytest.mark.slow
+def test_readme_stable_baselines3_snippet_runs_alone():
     pytest.importorskip("gymnasium", reason=GYM_REASON)
     pytest.importorskip("stable_baselines3", reason=SB3_REASON)
-    code = readme_section_code()
+    (code,) = readme_snippets("**Stable-Baselines3**")
     assert "PPO(" in code and "make_vec_env(" in code and "imitation_reward_fn(" in code
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                         timeout=180, check=True,   # one torch thread: the machine is shared
-                         env={**os.environ, "OMP_NUM_THREADS": "1"}).stdout.splitlines()
-    assert out[0] == "1.0 (400, 600, 3)"
-    lengths, shape = re.fullmatch(r"\[(.*)\] \((\d+),\)", out[-1]).groups()
+    lengths, shape = re.fullmatch(r"\[(.*)\] \((\d+),\)", run_alone(code, 300)[-1]).groups()
     lengths = [int(n) for n in lengths.split(", ")]
     assert len(lengths) == 5 and min(lengths) >= 1 and int(shape) == lengths[0]
+
+
+def test_gymnasium_vector_envs_step_the_registered_ids():
+    gym = pytest.importorskip("gymnasium", reason=GYM_REASON)
+    for mode in ("sync", "async"):       # async: worker processes import envs anew
+        vec = gym.make_vec("envs:smmotil/CartPole-v1", num_envs=2, vectorization_mode=mode,
+                           length=1.2)
+        obs, _ = vec.reset(seed=0)
+        rewards = vec.step(np.array([0, 1]))[1]
+        vec.close()
+        assert obs.shape == (2, 4) and rewards.tolist() == [1.0, 1.0]
