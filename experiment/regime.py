@@ -415,7 +415,7 @@ def run_regime(cells=CELLS, sweep_args=None, spread_sets=None):
 def format_regime(study):
     """The map as a Markdown table, one row per cell, in order of separation; "competence"
     is figures.expert_competence of the cell's experts (below figures.FAILING: an expert
-    fails its own task)."""
+    fails its own task; "–" where the experts carry no evaluation return)."""
     lines = ["| cell | spread s | cut k | demo lengths | competence | separation | "
              "SMMOTIL − SCOTIL [95 % CI] | verdict | Holm | d(bary) − d(mix): SCOTIL / SMMOTIL | "
              "SMMOTIL − SCOTIL of it | true-reward DQN / random |",
@@ -424,9 +424,12 @@ def format_regime(study):
     for name, e in order:
         t, n, d = e["score"], e["nearness"], e["bary_minus_mix"]
         scale = study["scale"][experts.SETTINGS[e["setting"]][0]]
+        returns = e["expert_eval_returns"]  # None where an expert was never evaluated
+        competence = ("–" if None in returns else
+                      f"{figures.expert_competence(returns, **scale):+.2f}")
         lines.append(
             f"| {name} | {e['spread']} | {e['cut'] or '–'} | {e['demo_lengths']} | "
-            f"{figures.expert_competence(e['expert_eval_returns'], **scale):+.2f} | "
+            f"{competence} | "
             f"{e['separation']:.3f} | "
             f"{t['difference']:+.1f} [{t['ci_low']:+.1f}, {t['ci_high']:+.1f}] | "
             f"{t['verdict']} | {'yes' if t['holm_significant'] else 'no'} | "
