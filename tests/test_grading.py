@@ -48,7 +48,13 @@ def _read(output):
 
 @pytest.fixture(scope="module")
 def collected(tmp_path_factory):
-    """The test ids of test_smmotil.py, graded (named for an equation or section) and rules (test_rule_...)."""
+    """The test ids of test_smmotil.py, graded (named for an equation or section) and rules (test_rule_...).
+
+    The tests that use it count every graded test as passed or failed, so they need the oracles the graded
+    tests use: without POT or SciPy those graded tests skip, and so do these, with the reason."""
+    for module, package in (("ot", "POT"), ("scipy", "SciPy")):
+        pytest.importorskip(module, reason=f"{package} is not installed: some graded tests skip without it, "
+                                           f"so every graded test cannot be counted")
     folder = tmp_path_factory.mktemp("collect")
     for name in ("test_smmotil.py", "smmotil.py"):
         shutil.copy(ROOT / name, folder / name)
