@@ -250,6 +250,14 @@ def test_the_readme_regime_answer_is_the_committed_maps_number_for_number():
     for c in far:
         cited = f"{c['score']['difference']:+.1f} at {c['separation']:.1f}".replace("-", "−")
         assert cited in readme, cited
+    # the cells it rests on: each far cell's competence, and whether an expert fails
+    scale = json.loads((FIGURES_DIR / "regime.json").read_text())["scale"]
+    competence = [figures.expert_competence(c["expert_eval_returns"],
+                                            **scale[figures.experts.SETTINGS[c["setting"]][0]])
+                  for c in far]
+    for value in competence:
+        assert f"{value:+.2f}".replace("-", "−") in readme, value
+    assert ("one expert fails its own task" in readme) == all(v < figures.FAILING for v in competence)
 
 
 def test_competence_is_the_lowest_expert_return_between_random_0_and_the_dqn_1():
