@@ -261,14 +261,6 @@ def test_eq5_eq6_agent_factor_is_a_quarter_for_one_expert_and_5_36_for_five():
 
 
 # ---- Sec. 3.1: concatenate and subsample ----------------------------------------------------
-@pytest.mark.parametrize("n_atoms, replace", [(5, False), (7, False), (50, True)])  # with replacement: any size
-def test_sec3_1_concatenate_and_subsample_draws_pool_rows_by_rng_choice_and_a_seed_repeats_it(n_atoms, replace):
-    demos = [np.arange(8.0).reshape(4, 2), 10 + np.arange(6.0).reshape(3, 2)]  # pool rows 0..6, in order
-    s = sm.concatenate_and_subsample(demos, n_atoms, _rng(17), replace=replace)
-    assert np.array_equal(s, np.concatenate(demos)[_rng(17).choice(7, size=n_atoms, replace=replace)])
-    assert np.array_equal(sm.concatenate_and_subsample(demos, n_atoms, 17, replace=replace), s)
-
-
 def _chi2(draws, probabilities):
     """Pearson's χ² of the counts of ``draws`` (indices) against n·probabilities, and its degrees of freedom."""
     counts = np.bincount(draws, minlength=len(probabilities))
@@ -276,12 +268,43 @@ def _chi2(draws, probabilities):
     return float(np.sum((counts - expected) ** 2 / expected)), len(probabilities) - 1
 
 
+def _named_pool(lengths):
+    """Demonstrations whose rows name themselves, (expert p, index), and their pool in concatenation order."""
+    demos = [np.column_stack([np.full(T, p), np.arange(T)]).astype(float) for p, T in enumerate(lengths)]
+    return demos, np.concatenate(demos)
+
+
+def _pool_rows(states, pool):
+    """The pool row of each drawn state (every drawn state must be a row of the pool)."""
+    match = np.all(states[:, None, :] == pool[None], axis=2)  # (n, pool)
+    assert match.any(axis=1).all(), "a drawn state is not a state of the demonstrations"
+    return np.argmax(match, axis=1)
+
+
+def test_sec3_1_a_subsample_of_the_whole_pool_without_replacement_holds_every_state_once():
+    demos, pool = _named_pool((3, 5, 2))
+    rows = _pool_rows(sm.concatenate_and_subsample(demos, 10, _rng(17)), pool)
+    assert sorted(rows.tolist()) == list(range(10))
+
+
+@pytest.mark.parametrize("replace", [False, True])
+def test_sec3_1_every_pooled_state_is_equally_likely_so_expert_p_weighs_t_p_over_the_pool(replace):
+    demos, pool = _named_pool((3, 5, 2))  # by length: expert p holds T_p of the 10 equally likely states
+    if replace:
+        rows = _pool_rows(sm.concatenate_and_subsample(demos, 40_000, _rng(18), replace=True), pool)
+    else:  # 5 of 10 states per subsample, distinct, 1000 subsamples: each state in half of them
+        subsamples = [_pool_rows(sm.concatenate_and_subsample(demos, 5, _rng(s)), pool) for s in range(1000)]
+        assert all(len(set(r.tolist())) == 5 for r in subsamples)
+        rows = np.concatenate(subsamples)
+    chi2, dof = _chi2(rows, np.full(10, 0.1))
+    assert chi2 < dof + 6 * np.sqrt(2 * dof)  # χ²_dof has mean dof, std √(2 dof): fails only for another law
+
+
 @pytest.mark.parametrize("lengths", [(2, 30, 8), (1, 50), (6, 6, 6)])  # equal lengths: the concatenation's law
 def test_sec3_1_equal_expert_weights_draw_a_state_of_expert_p_with_probability_one_over_p_t_p(lengths):
-    demos = [np.column_stack([np.full(T, p), np.arange(T)]).astype(float) for p, T in enumerate(lengths)]
-    pool = np.concatenate(demos)  # row r of the pool is (expert, index): its draws name it
+    demos, pool = _named_pool(lengths)  # row r of the pool is (expert, index): its draws name it
     s = sm.concatenate_and_subsample(demos, 60_000, _rng(70), replace=True, expert_weights="equal")
-    draws = np.argmax(np.all(s[:, None, :] == pool[None], axis=2), axis=1)  # (n,) the pool row of each draw
+    draws = _pool_rows(s, pool)  # (n,) the pool row of each draw
     law = np.concatenate([np.full(T, 1 / (len(lengths) * T)) for T in lengths])  # 1/(P·T_p)
     chi2, dof = _chi2(draws, law)
     assert chi2 < dof + 6 * np.sqrt(2 * dof)  # χ²_dof has mean dof, std √(2 dof): fails only for another law
@@ -291,12 +314,6 @@ def test_sec3_1_equal_expert_weights_draw_a_state_of_expert_p_with_probability_o
     assert stats.chi2.sf(chi2, dof) > 1e-4
 
 
-def test_sec3_1_equal_expert_weights_draws_come_from_rng_choice_with_the_law_as_p():
-    demos = [np.arange(4.0).reshape(2, 2), 10 + np.arange(8.0).reshape(4, 2)]
-    s = sm.concatenate_and_subsample(demos, 9, _rng(71), replace=True, expert_weights="equal")
-    p = [0.25, 0.25, 0.125, 0.125, 0.125, 0.125]
-    assert np.array_equal(s, np.concatenate(demos)[_rng(71).choice(6, size=9, replace=True, p=p)])
-    assert np.array_equal(sm.concatenate_and_subsample(demos, 9, 71, True, "equal"), s)
 
 
 # ---- Eq. (3): one-dimensional multi-marginal W2 ---------------------------------------------
@@ -498,7 +515,7 @@ def test_sec3_3_reward_fn_is_the_documented_composition(method, part, exact):
     experts = [(d - mean) / std for d in demos]  # statistics
     target = np.concatenate(experts)
     if method == "scotil" and not exact:  # the subsample comes from the builder's rng
-        target = target[_rng(52).choice(len(target), size=60, replace=False)]
+        target = sm.concatenate_and_subsample(experts, 60, _rng(52))
     calls = _rng(53)
     for episode in range(2):
         x = (agent[episode:] - mean) / std
@@ -623,6 +640,22 @@ def test_rule_rng_takes_what_default_rng_takes_and_a_seed_gives_the_same_numbers
     for rng in (3, np.int64(3), np.random.SeedSequence(3), np.random.PCG64(3), np.random.default_rng(3)):
         assert np.array_equal(sm.sample_directions(5, 4, rng), ref)
     assert sm.sample_directions(5, 4, None).shape == (5, 4)
+
+
+@pytest.mark.parametrize("n_atoms, replace", [(5, False), (7, False), (50, True)])  # with replacement: any size
+def test_rule_the_subsample_is_generator_choice_on_the_pool_and_a_seed_repeats_it(n_atoms, replace):
+    demos = [np.arange(8.0).reshape(4, 2), 10 + np.arange(6.0).reshape(3, 2)]  # pool rows 0..6, in order
+    s = sm.concatenate_and_subsample(demos, n_atoms, _rng(17), replace=replace)
+    assert np.array_equal(s, np.concatenate(demos)[_rng(17).choice(7, size=n_atoms, replace=replace)])
+    assert np.array_equal(sm.concatenate_and_subsample(demos, n_atoms, 17, replace=replace), s)
+
+
+def test_rule_the_equal_weight_subsample_is_generator_choice_with_the_law_as_p():
+    demos = [np.arange(4.0).reshape(2, 2), 10 + np.arange(8.0).reshape(4, 2)]
+    s = sm.concatenate_and_subsample(demos, 9, _rng(71), replace=True, expert_weights="equal")
+    p = [0.25, 0.25, 0.125, 0.125, 0.125, 0.125]
+    assert np.array_equal(s, np.concatenate(demos)[_rng(71).choice(6, size=9, replace=True, p=p)])
+    assert np.array_equal(sm.concatenate_and_subsample(demos, 9, 71, True, "equal"), s)
 
 
 @pytest.mark.parametrize("name, call", [  # the functions that take states, and the argument they name
