@@ -1,7 +1,7 @@
 """Tests of envs.py and dqn_numpy.py with the tools a Gymnasium user already runs:
-Stable-Baselines3's checker, dqn_numpy.train on Gymnasium's action spaces, and the README's
-snippets of the envs, the DQN on Gymnasium and "With Gymnasium, Stable-Baselines3 and
-imitation", each run as written, alone, in a fresh interpreter."""
+Stable-Baselines3's checker, dqn_numpy.train on Gymnasium's action spaces, the README's
+snippets of the envs and of the DQN on Gymnasium, and docs/GYMNASIUM.md's, each run as
+written, alone, in a fresh interpreter."""
 
 import os
 import pathlib
@@ -17,7 +17,7 @@ import dqn_numpy
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 GYM_REASON = "gymnasium is the test-only oracle for the Gymnasium API (pip install gymnasium)"
-SB3_REASON = "stable-baselines3 runs the README's learner (pip install -r requirements-bench.txt: PyTorch)"
+SB3_REASON = "stable-baselines3 runs docs/GYMNASIUM.md's learner (pip install -r requirements-bench.txt: PyTorch)"
 IDS = ["smmotil/CartPole-v1", "smmotil/Pendulum-v0", "smmotil/Pendulum-v1"]
 TABLE_1 = {"CartPole": {"masscart": 0.001}, "Pendulum": {"length": 1.7}}   # the extreme experts
 
@@ -64,10 +64,10 @@ def test_train_drives_a_discrete_space_with_a_start_through_all_its_actions():
     assert len(history["return"]) == 2 and sorted(set(map(int, env.given))) == [-1, 0, 1]
 
 
-def readme_snippets(start):
-    """The python blocks of the README from the line starting with ``start`` to the next
-    bold-lead paragraph or section."""
-    text = (ROOT / "README.md").read_text()
+def doc_snippets(start, doc="README.md"):
+    """The python blocks of ``doc`` (the README, or a file of docs/) from the line starting
+    with ``start`` to the next bold-lead paragraph or section."""
+    text = (ROOT / doc).read_text()
     part = re.split(r"\n(?=\*\*|## )", text.split("\n" + start, 1)[1])[0]
     return re.findall(r"```python\n(.*?)```", part, flags=re.S)
 
@@ -80,7 +80,7 @@ def run_alone(code, timeout):
 
 
 def test_readme_environments_snippet_runs_alone():
-    (code,) = readme_snippets("**The environments**")
+    (code,) = doc_snippets("**The environments**")
     env, total = re.fullmatch(r"(CartPole\(.*\)) (\d+\.0)", run_alone(code, 120)[-1]).groups()
     assert env.startswith("CartPole(length=1.2, ") and 1 <= float(total) <= 200
 
@@ -88,22 +88,22 @@ def test_readme_environments_snippet_runs_alone():
 @pytest.mark.slow
 def test_readme_dqn_on_gymnasium_snippet_runs_alone():
     pytest.importorskip("gymnasium", reason=GYM_REASON)
-    (code,) = readme_snippets("**The DQN on any env")
+    (code,) = doc_snippets("**The DQN on any env")
     last_returns, eval_return = re.fullmatch(r"\[(.*)\] (\S+)", run_alone(code, 600)[-1]).groups()
     assert len(last_returns.split()) == 10 and 1.0 <= float(eval_return) <= 200.0
 
 
-def test_readme_gymnasium_snippet_runs_alone():
+def test_docs_gymnasium_snippet_runs_alone():
     pytest.importorskip("gymnasium", reason=GYM_REASON)
-    code = readme_snippets("## With Gymnasium, Stable-Baselines3 and imitation")[0]
+    code = doc_snippets("Where Gymnasium is installed", "docs/GYMNASIUM.md")[0]
     assert "check_env(" in code and run_alone(code, 120)[-1] == "1.0 (400, 600, 3)"
 
 
 @pytest.mark.slow
-def test_readme_stable_baselines3_snippet_runs_alone():
+def test_docs_stable_baselines3_snippet_runs_alone():
     pytest.importorskip("gymnasium", reason=GYM_REASON)
     pytest.importorskip("stable_baselines3", reason=SB3_REASON)
-    (code,) = readme_snippets("**Stable-Baselines3**")
+    (code,) = doc_snippets("**Stable-Baselines3**", "docs/GYMNASIUM.md")
     assert "PPO(" in code and "make_vec_env(" in code and "imitation_reward_fn(" in code
     lengths, shape = re.fullmatch(r"\[(.*)\] \((\d+),\)", run_alone(code, 300)[-1]).groups()
     lengths = [int(n) for n in lengths.split(", ")]
