@@ -80,7 +80,7 @@ def test_figure3_draws_each_run_kind_of_each_panel_and_writes_each_png(tmp_path)
 
 
 @slow
-def test_a_figure3_panel_whose_constant_reward_equals_the_true_reward_says_so_and_shows_both():
+def test_a_figure3_curve_equal_to_another_says_so_shows_both_and_gets_no_band_of_its_own():
     summary = _summary(("cartpole-length",))
     methods = summary["settings"]["cartpole-length"]["methods"]
     methods["constant"] = methods["true_reward_matched"]
@@ -90,14 +90,6 @@ def test_a_figure3_panel_whose_constant_reward_equals_the_true_reward_says_so_an
         "DQN on true reward, matched scale", "constant reward"]
     z = {line.get_label(): line.get_zorder() for line in ax.get_lines()}
     assert z["constant reward"] > z["DQN on true reward, matched scale"]
-
-
-@slow
-def test_a_figure3_curve_equal_to_another_gets_no_band_of_its_own():
-    summary = _summary(("cartpole-length",))
-    methods = summary["settings"]["cartpole-length"]["methods"]
-    methods["constant"] = methods["true_reward_matched"]
-    (ax,) = figures.plot_figure3(summary).axes
     assert len(ax.collections) == len(figures.STYLE) - 1      # one band per distinct curve
 
 
